@@ -1,0 +1,18 @@
+"""heleshaw: air injection into a granular layer confined in a radial Hele-Shaw cell.
+
+Subpackages and modules (the architecture, one concern each):
+
+- ``coupling.engine``   -- the only code that talks to LIGGGHTS (typed ctypes binding,
+                           loading of the ``plate_friction`` fix).
+- ``coupling.grid``     -- the uniform Cartesian grid covering the radial cell.
+- ``coupling.pressure`` -- the nonlinear ideal-gas Darcy solver (paper eq. 2-3), pure arrays.
+- ``coupling.exchange`` -- grains to grid (solid fraction, solid velocity) and grid to
+                           grains (drag, paper eq. 4), pure arrays.
+- ``coupling.measure``  -- the paper's measures (section V-VI), pure arrays.
+- ``coupling.io``       -- VTK/PNG/CSV output.
+- ``coupling.cli``      -- the ``heleshaw`` command.
+
+Physics kernels never touch MPI or files; the drivers do.
+"""
+
+__version__ = "0.1.0"
