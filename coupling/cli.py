@@ -1,0 +1,52 @@
+"""The ``heleshaw`` command line.
+
+Each subcommand lives in the module that owns its work; this file only wires them up.
+A module contributes a subcommand through a function ``add_parser(subparsers)`` that
+registers its parser and sets ``func`` (called with the parsed namespace, returns an exit
+code). Errors a user can fix are raised as ``coupling.errors.UserError`` and printed as one
+line, exit code 2; nothing is printed as a traceback for them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from coupling.errors import UserError
+
+# Modules that contribute subcommands, in the order they appear in --help.
+# Keep this list the only place a subcommand is registered.
+SUBCOMMAND_MODULES = [
+    "coupling.engine.cli",      # heleshaw liggghts SCRIPT [-var NAME VALUE ...]
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="heleshaw",
+        description="Air injection into a granular layer in a radial Hele-Shaw cell "
+                    "(LIGGGHTS DEM + nonlinear Darcy gas flow).")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in SUBCOMMAND_MODULES:
+        importlib.import_module(name).add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        print(f"heleshaw {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"heleshaw {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
