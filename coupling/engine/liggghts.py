@@ -1,0 +1,477 @@
+"""Typed ctypes binding of the LIGGGHTS-PUBLIC 3.8 C library interface.
+
+This is the only module of the project that calls ctypes. It wraps the whole
+``library.h`` of LIGGGHTS 3.8 (a LAMMPS-2013 style API) and the heleshaw plugin
+library (``fix_plate_friction/``) that registers the project's fixes in the stock
+Debian library and exposes what ``library.h`` lacks (the force array of
+``fix external``).
+
+Usage::
+
+    from coupling.engine import Liggghts
+    with Liggghts() as lmp:                      # serial, or Liggghts(comm=MPI.COMM_WORLD)
+        lmp.set_variables({"seed": 1})
+        lmp.file("liggghts_inputs/some.in")
+        lmp.command("run 1000")
+        x = lmp.x                                # (nlocal, 3) float64 view, metres
+
+Per-atom arrays are numpy *views* of LIGGGHTS memory for the atoms local to this
+rank: valid until the next LIGGGHTS command that runs, creates or deletes atoms
+(LIGGGHTS may reallocate or reorder them). Fetch them anew after each ``run``.
+
+LIGGGHTS ends the whole process (``exit(1)``) on an input error; it cannot be
+caught. So (1) callers validate what they generate before handing it over, (2) this
+module checks what it can cheaply (files exist, variable names, one command per call),
+and (3) when the screen output is off, the ERROR lines of the log are copied to stderr
+as the process exits, so the user always sees LIGGGHTS's own message.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from coupling.errors import UserError
+
+#: Environment variable with the full path of libliggghts.so (overrides the search).
+ENV_LIBRARY = "HELESHAW_LIGGGHTS_LIBRARY"
+#: Environment variable with the full path of the heleshaw plugin library.
+ENV_PLUGIN = "HELESHAW_PLUGIN_LIBRARY"
+
+INSTALL_HINT = (
+    "LIGGGHTS-PUBLIC 3.8 shared library not found. On Debian/Ubuntu: "
+    "'apt-get install liggghts libliggghts-dev libopenmpi-dev' (or run ./install.sh); "
+    f"elsewhere build LIGGGHTS as a shared library and set {ENV_LIBRARY}=/path/to/libliggghts.so")
+
+_REPO = Path(__file__).resolve().parents[2]
+_PLUGIN_SRC = _REPO / "fix_plate_friction"
+_PLUGIN_DEFAULT = _PLUGIN_SRC / "build" / "libheleshaw_fixes.so"
+
+_VAR_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+class EngineNotFound(UserError):
+    """The LIGGGHTS library or the heleshaw plugin could not be loaded."""
+
+
+# ---------------------------------------------------------------------------------------
+# library loading: one place that declares every signature
+# ---------------------------------------------------------------------------------------
+_c_double_p = ctypes.POINTER(ctypes.c_double)
+_c_double_pp = ctypes.POINTER(_c_double_p)
+_c_int_p = ctypes.POINTER(ctypes.c_int)
+_c_int64_p = ctypes.POINTER(ctypes.c_int64)
+
+_lib_cache: dict[str, Any] = {}
+
+
+def _mpi_comm_ctype():
+    """ctypes type of an MPI_Comm handle of the MPI that mpi4py (and LIGGGHTS) use."""
+    from mpi4py import MPI
+    return ctypes.c_void_p if MPI._sizeof(MPI.Comm) == ctypes.sizeof(ctypes.c_void_p) else ctypes.c_int
+
+
+def find_library() -> str:
+    """Path (or soname) of libliggghts; EngineNotFound with the install hint if absent."""
+    env = os.environ.get(ENV_LIBRARY)
+    if env:
+        if not Path(env).is_file():
+            raise EngineNotFound(f"{ENV_LIBRARY}={env} does not exist. {INSTALL_HINT}")
+        return env
+    for cand in ("/usr/lib/x86_64-linux-gnu/libliggghts.so", "/usr/lib/libliggghts.so"):
+        if Path(cand).is_file():
+            return cand
+    name = ctypes.util.find_library("liggghts")
+    if name:
+        return name
+    raise EngineNotFound(INSTALL_HINT)
+
+
+def load_library():
+    """Load libliggghts (RTLD_GLOBAL, so the plugin resolves against the same copy)."""
+    if "liggghts" in _lib_cache:
+        return _lib_cache["liggghts"]
+    # MPI must be initialised by mpi4py first (it also loads libmpi RTLD_GLOBAL, which
+    # Open MPI's dynamically loaded components need).
+    from mpi4py import MPI  # noqa: F401
+    path = find_library()
+    try:
+        lib = ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+    except OSError as exc:
+        raise EngineNotFound(f"cannot load {path}: {exc}. {INSTALL_HINT}") from None
+    comm_t = _mpi_comm_ctype()
+    sig = {
+        "lammps_open": (None, [ctypes.c_int, ctypes.POINTER(ctypes.c_char_p), comm_t,
+                               ctypes.POINTER(ctypes.c_void_p)]),
+        "lammps_open_no_mpi": (None, [ctypes.c_int, ctypes.POINTER(ctypes.c_char_p),
+                                      ctypes.POINTER(ctypes.c_void_p)]),
+        "lammps_close": (None, [ctypes.c_void_p]),
+        "lammps_file": (None, [ctypes.c_void_p, ctypes.c_char_p]),
+        "lammps_command": (ctypes.c_char_p, [ctypes.c_void_p, ctypes.c_char_p]),
+        "lammps_free": (None, [ctypes.c_void_p]),
+        "lammps_extract_global": (ctypes.c_void_p, [ctypes.c_void_p, ctypes.c_char_p]),
+        "lammps_extract_atom": (ctypes.c_void_p, [ctypes.c_void_p, ctypes.c_char_p]),
+        "lammps_extract_compute": (ctypes.c_void_p, [ctypes.c_void_p, ctypes.c_char_p,
+                                                     ctypes.c_int, ctypes.c_int]),
+        "lammps_extract_fix": (ctypes.c_void_p, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
+                                                 ctypes.c_int, ctypes.c_int, ctypes.c_int]),
+        "lammps_extract_variable": (ctypes.c_void_p, [ctypes.c_void_p, ctypes.c_char_p,
+                                                      ctypes.c_char_p]),
+        "lammps_get_natoms": (ctypes.c_int, [ctypes.c_void_p]),
+        "lammps_gather_atoms": (None, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
+                                       ctypes.c_int, ctypes.c_void_p]),
+        "lammps_scatter_atoms": (None, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
+                                        ctypes.c_int, ctypes.c_void_p]),
+    }
+    for name, (res, args) in sig.items():
+        fn = getattr(lib, name)
+        fn.restype = res
+        fn.argtypes = args
+    _lib_cache["liggghts"] = lib
+    return lib
+
+
+def plugin_path() -> Path:
+    env = os.environ.get(ENV_PLUGIN)
+    return Path(env) if env else _PLUGIN_DEFAULT
+
+
+def _plugin_stale(path: Path) -> bool:
+    if not path.is_file():
+        return True
+    if path != _PLUGIN_DEFAULT or not _PLUGIN_SRC.is_dir():
+        return False
+    mtime = path.stat().st_mtime
+    return any(p.stat().st_mtime > mtime for p in _PLUGIN_SRC.glob("*.[ch]*") if p.is_file())
+
+
+def build_plugin(quiet: bool = True) -> Path:
+    """(Re)build the plugin from fix_plate_friction/ with make; returns its path."""
+    if not (_PLUGIN_SRC / "Makefile").is_file():
+        raise EngineNotFound(f"plugin sources not found in {_PLUGIN_SRC}")
+    proc = subprocess.run(["make", "-C", str(_PLUGIN_SRC)], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise EngineNotFound(
+            "building the fix plugin failed (make -C fix_plate_friction): "
+            + (proc.stdout + proc.stderr).strip().splitlines()[-1]
+            + " -- needs g++, libopenmpi-dev and libliggghts-dev (./install.sh installs them)")
+    if not quiet:
+        print(proc.stdout, end="")
+    return _PLUGIN_DEFAULT
+
+
+def load_plugin(comm=None):
+    """Load the heleshaw plugin, building it first (rank 0 only) if missing or stale."""
+    if "plugin" in _lib_cache:
+        return _lib_cache["plugin"]
+    load_library()
+    path = plugin_path()
+    rank = comm.Get_rank() if comm is not None else 0
+    if path == _PLUGIN_DEFAULT and _plugin_stale(path):
+        error = None
+        if rank == 0:
+            try:
+                build_plugin()
+            except EngineNotFound as exc:
+                error = str(exc)
+        if comm is not None:
+            error = comm.bcast(error, root=0)
+        if error:
+            raise EngineNotFound(error)
+    if not path.is_file():
+        raise EngineNotFound(f"fix plugin not found at {path}: run 'make -C fix_plate_friction' "
+                             f"or set {ENV_PLUGIN}")
+    try:
+        lib = ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
+    except OSError as exc:
+        raise EngineNotFound(f"cannot load fix plugin {path}: {exc}") from None
+    sig = {
+        "heleshaw_register_fixes": (ctypes.c_int, [ctypes.c_void_p]),
+        "heleshaw_has_fix_style": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_char_p]),
+        "heleshaw_fix_external_forces": (_c_double_p, [ctypes.c_void_p, ctypes.c_char_p]),
+        "heleshaw_fix_peratom_array": (_c_double_p, [ctypes.c_void_p, ctypes.c_char_p, _c_int_p]),
+        "heleshaw_echo_errors_from": (None, [ctypes.c_char_p]),
+        "heleshaw_echo_errors_off": (None, []),
+        "heleshaw_plugin_version": (ctypes.c_char_p, []),
+    }
+    for name, (res, args) in sig.items():
+        fn = getattr(lib, name)
+        fn.restype = res
+        fn.argtypes = args
+    _lib_cache["plugin"] = lib
+    return lib
+
+
+# ---------------------------------------------------------------------------------------
+# the instance
+# ---------------------------------------------------------------------------------------
+_ATOM_VECTORS = {"radius": np.float64, "rmass": np.float64, "density": np.float64,
+                 "id": np.int32, "type": np.int32, "mask": np.int32}
+_ATOM_3VECTORS = ("x", "v", "f", "omega", "torque")
+
+
+class Liggghts:
+    """One LIGGGHTS instance, with the project's fixes registered.
+
+    Parameters
+    ----------
+    comm : mpi4py communicator, optional
+        The ranks that share this instance (default ``MPI.COMM_WORLD``). Every rank of
+        ``comm`` must make the same calls in the same order.
+    screen : bool
+        Keep LIGGGHTS's screen output (as the ``liggghts`` executable does). When False,
+        output goes to ``log_path`` only, and ERROR lines are copied to stderr if LIGGGHTS
+        ends the process.
+    log_path : str or Path, optional
+        LIGGGHTS log file (``-log``); default: none when ``screen`` is True, a temporary
+        file otherwise.
+    args : sequence of str
+        Further command-line arguments (e.g. ``["-echo", "screen"]``).
+    load_fixes : bool
+        Register ``fix plate_friction`` (default True).
+    """
+
+    def __init__(self, comm=None, *, screen: bool = True, log_path: str | os.PathLike | None = None,
+                 args: Sequence[str] = (), load_fixes: bool = True):
+        from mpi4py import MPI
+        self._lib = load_library()
+        self.comm = MPI.COMM_WORLD if comm is None else comm
+        self._plugin = load_plugin(self.comm) if load_fixes else None
+        self._tmp_log = None
+        if not screen and log_path is None:
+            fd, name = tempfile.mkstemp(prefix="liggghts-", suffix=".log")
+            os.close(fd)
+            self._tmp_log = log_path = name
+        argv = ["liggghts"]
+        if not screen:
+            argv += ["-screen", "none"]
+        argv += ["-log", str(log_path) if log_path is not None else "none"]
+        argv += [str(a) for a in args]
+        cargs = (ctypes.c_char_p * len(argv))(*[a.encode() for a in argv])
+        handle = ctypes.c_void_p()
+        comm_t = _mpi_comm_ctype()
+        comm_handle = comm_t(MPI._handleof(self.comm))
+        self._lib.lammps_open(len(argv), cargs, comm_handle, ctypes.byref(handle))
+        if not handle.value:
+            raise EngineNotFound("lammps_open returned no instance")
+        self._h = handle
+        self.log_path = None if log_path is None else str(log_path)
+        if self._plugin is not None:
+            if not screen and self.comm.Get_rank() == 0:
+                self._plugin.heleshaw_echo_errors_from(self.log_path.encode())
+            self._plugin.heleshaw_register_fixes(self._h)
+
+    # --- lifetime ------------------------------------------------------------------------
+    def close(self) -> None:
+        if getattr(self, "_h", None) is not None and self._h.value:
+            self._lib.lammps_close(self._h)
+            self._h = None
+            if self._plugin is not None:
+                self._plugin.heleshaw_echo_errors_off()
+            if self._tmp_log and self.comm.Get_rank() == 0:
+                try:
+                    os.unlink(self._tmp_log)
+                except OSError:
+                    pass
+
+    def __enter__(self) -> "Liggghts":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    def _handle(self) -> ctypes.c_void_p:
+        if self._h is None:
+            raise RuntimeError("LIGGGHTS instance is closed")
+        return self._h
+
+    # --- input ---------------------------------------------------------------------------
+    def command(self, cmd: str) -> None:
+        """Run one LIGGGHTS command (one line)."""
+        if "\n" in cmd.strip():
+            raise ValueError("command() takes one line; use commands() for several")
+        self._lib.lammps_command(self._handle(), cmd.encode())
+
+    def commands(self, lines: str | Iterable[str]) -> None:
+        """Run several commands, given as a multi-line string or a list of lines."""
+        if isinstance(lines, str):
+            lines = lines.splitlines()
+        for line in lines:
+            if line.strip() and not line.strip().startswith("#"):
+                self.command(line)
+
+    def file(self, path: str | os.PathLike) -> None:
+        """Read an input script (``lammps_file``); a missing file is a UserError."""
+        p = Path(path)
+        if not p.is_file():
+            raise UserError(f"LIGGGHTS input script not found: {p}")
+        self._lib.lammps_file(self._handle(), str(p).encode())
+
+    def set_variables(self, values: Mapping[str, Any]) -> None:
+        """Define string variables (before a script whose ``index`` variables they override)."""
+        for name, value in values.items():
+            if not _VAR_NAME.match(name):
+                raise UserError(f"invalid LIGGGHTS variable name {name!r}")
+            text = str(value)
+            if '"' in text or "\n" in text:
+                raise UserError(f"value of LIGGGHTS variable {name} must not contain quotes or newlines")
+            self.command(f'variable {name} string "{text}"' if " " in text
+                         else f"variable {name} string {text}")
+
+    # --- global quantities ---------------------------------------------------------------
+    def _global_ptr(self, name: str) -> int:
+        ptr = self._lib.lammps_extract_global(self._handle(), name.encode())
+        if not ptr:
+            raise KeyError(f"LIGGGHTS has no global quantity {name!r}")
+        return ptr
+
+    @property
+    def nlocal(self) -> int:
+        """Number of atoms owned by this rank."""
+        return ctypes.cast(self._global_ptr("nlocal"), _c_int_p)[0]
+
+    @property
+    def natoms(self) -> int:
+        """Total number of atoms (all ranks)."""
+        return int(ctypes.cast(self._global_ptr("natoms"), _c_int64_p)[0])
+
+    @property
+    def ntimestep(self) -> int:
+        return int(ctypes.cast(self._global_ptr("ntimestep"), _c_int64_p)[0])
+
+    @property
+    def dt(self) -> float:
+        """Time step [s in SI units]."""
+        return ctypes.cast(self._global_ptr("dt"), _c_double_p)[0]
+
+    @property
+    def box(self) -> np.ndarray:
+        """Box bounds, shape (3, 2): [[xlo, xhi], [ylo, yhi], [zlo, zhi]]."""
+        out = np.empty((3, 2))
+        for k, ax in enumerate("xyz"):
+            for m, side in enumerate(("lo", "hi")):
+                out[k, m] = ctypes.cast(self._global_ptr(f"box{ax}{side}"), _c_double_p)[0]
+        return out
+
+    # --- per-atom arrays (views) ---------------------------------------------------------
+    def atom_array(self, name: str) -> np.ndarray:
+        """Numpy view of a per-atom array of the local atoms.
+
+        x, v, f, omega, torque: (nlocal, 3) float64; radius, rmass, density: (nlocal,)
+        float64; id, type, mask: (nlocal,) int32.
+        """
+        n = self.nlocal
+        ptr = self._lib.lammps_extract_atom(self._handle(), name.encode())
+        if name in _ATOM_3VECTORS:
+            if not ptr or n == 0:
+                return np.zeros((0, 3))
+            rows = ctypes.cast(ptr, _c_double_pp)
+            return np.ctypeslib.as_array(rows[0], shape=(n, 3))
+        if name in _ATOM_VECTORS:
+            dtype = _ATOM_VECTORS[name]
+            if not ptr or n == 0:
+                return np.zeros(0, dtype=dtype)
+            ctype = ctypes.c_double if dtype == np.float64 else ctypes.c_int
+            return np.ctypeslib.as_array(ctypes.cast(ptr, ctypes.POINTER(ctype)), shape=(n,))
+        raise KeyError(f"unsupported per-atom array {name!r}")
+
+    x = property(lambda self: self.atom_array("x"), doc="positions (nlocal, 3) [m]")
+    v = property(lambda self: self.atom_array("v"), doc="velocities (nlocal, 3) [m/s]")
+    f = property(lambda self: self.atom_array("f"), doc="forces (nlocal, 3) [N]")
+    radius = property(lambda self: self.atom_array("radius"), doc="radii (nlocal,) [m]")
+    rmass = property(lambda self: self.atom_array("rmass"), doc="masses (nlocal,) [kg]")
+    id = property(lambda self: self.atom_array("id"), doc="atom IDs (nlocal,)")
+    type = property(lambda self: self.atom_array("type"), doc="atom types (nlocal,)")
+
+    # --- computes, fixes, variables -----------------------------------------------------
+    def compute_scalar(self, compute_id: str) -> float:
+        ptr = self._lib.lammps_extract_compute(self._handle(), compute_id.encode(), 0, 0)
+        if not ptr:
+            raise KeyError(f"no global scalar from compute {compute_id!r}")
+        return ctypes.cast(ptr, _c_double_p)[0]
+
+    def fix_scalar(self, fix_id: str) -> float:
+        return self._fix_global(fix_id, 0, 0)
+
+    def fix_vector(self, fix_id: str, i: int) -> float:
+        return self._fix_global(fix_id, 1, i)
+
+    def _fix_global(self, fix_id: str, kind: int, i: int) -> float:
+        ptr = self._lib.lammps_extract_fix(self._handle(), fix_id.encode(), 0, kind, i, 0)
+        if not ptr:
+            raise KeyError(f"fix {fix_id!r} has no global {'scalar' if kind == 0 else 'vector'}")
+        value = ctypes.cast(ptr, _c_double_p)[0]
+        self._lib.lammps_free(ptr)   # library.cpp mallocs the global value
+        return value
+
+    def fix_peratom(self, fix_id: str) -> np.ndarray:
+        """Per-atom array of a fix, view of shape (nlocal, ncols)."""
+        if self._plugin is None:
+            raise RuntimeError("fix_peratom needs the heleshaw plugin (load_fixes=True)")
+        ncols = ctypes.c_int()
+        ptr = self._plugin.heleshaw_fix_peratom_array(self._handle(), fix_id.encode(),
+                                                      ctypes.byref(ncols))
+        n = self.nlocal
+        if not ptr or n == 0:
+            if not ptr and n > 0:
+                raise KeyError(f"fix {fix_id!r} has no per-atom array")
+            return np.zeros((0, max(ncols.value, 1)))
+        return np.ctypeslib.as_array(ptr, shape=(n, ncols.value))
+
+    def external_forces(self, fix_id: str) -> np.ndarray:
+        """Writable (nlocal, 3) view of the force array of ``fix ID group external pf/array N`` [N]."""
+        if self._plugin is None:
+            raise RuntimeError("external_forces needs the heleshaw plugin (load_fixes=True)")
+        ptr = self._plugin.heleshaw_fix_external_forces(self._handle(), fix_id.encode())
+        n = self.nlocal
+        if not ptr:
+            if n == 0:
+                return np.zeros((0, 3))
+            raise KeyError(f"no 'fix external' with ID {fix_id!r}")
+        return np.ctypeslib.as_array(ptr, shape=(n, 3)) if n else np.zeros((0, 3))
+
+    def variable(self, name: str) -> float:
+        """Value of an equal-style variable."""
+        ptr = self._lib.lammps_extract_variable(self._handle(), name.encode(), None)
+        if not ptr:
+            raise KeyError(f"no equal-style variable {name!r}")
+        value = ctypes.cast(ptr, _c_double_p)[0]
+        self._lib.lammps_free(ptr)
+        return value
+
+    def has_fix_style(self, style: str) -> bool:
+        if self._plugin is None:
+            return False
+        return bool(self._plugin.heleshaw_has_fix_style(self._handle(), style.encode()))
+
+    # --- whole-system gathers (rank-independent order: by atom ID) --------------------
+    def gather(self, name: str, count: int, dtype=np.float64) -> np.ndarray:
+        """All atoms' values of a per-atom quantity, ordered by ID (IDs must be 1..N).
+
+        Collective: every rank calls it and receives the full array.
+        """
+        n = self.natoms
+        kind = 1 if dtype == np.float64 else 0
+        out = np.zeros(n * count, dtype=np.float64 if kind else np.int32)
+        self._lib.lammps_gather_atoms(self._handle(), name.encode(), kind, count,
+                                      out.ctypes.data_as(ctypes.c_void_p))
+        return out.reshape(n, count) if count > 1 else out
+
+    @staticmethod
+    def plugin_version() -> str:
+        return load_plugin().heleshaw_plugin_version().decode()
