@@ -19,6 +19,7 @@ from coupling.errors import UserError
 # Keep this list the only place a subcommand is registered.
 SUBCOMMAND_MODULES = [
     "coupling.engine.cli",      # heleshaw liggghts SCRIPT [-var NAME VALUE ...]
+    "coupling.prepare.cli",     # heleshaw prepare CASE [--out DIR]
 ]
 
 

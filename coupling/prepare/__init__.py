@@ -1,0 +1,1 @@
+"""Preparation of the packing as the experiment makes it (paper section IV.B)."""
