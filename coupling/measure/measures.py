@@ -1,0 +1,268 @@
+"""The paper's measures from grains (and the initial state): A_i, r_i, r_min, r_max, A_c,
+r_c, r_d, k, the compacted front, and the regime (section III, V, VI; eq. 8-9).
+
+How the measures are decided from discrete grains (details and convergence evidence in
+docs/measures.md):
+
+- *Empty* (A_i, r_i, r_min, r_max, breakthrough): a point is empty if a probe disc of radius
+  ``empty_probe_radius_m`` containing it touches no grain; the empty region is the part of
+  that set reachable from the inlet hole by moving the probe. Tested exactly at the pixel
+  centres of a raster of pixel ``empty_h_m``.
+- *Solid fraction* (A_c, r_c, r_d, k): exact disc/pixel overlap on a raster of pixel
+  ``fraction_h_m``, then a Gaussian average normalised on the annulus (std
+  ``porosity_smoothing_m`` for r_c/r_d, ``compaction_smoothing_m`` for A_c); compared with
+  the same computed on the initial grains.
+
+Use :class:`Measurer` in a time loop (it caches the initial state's rasters);
+:func:`measure_all` is the one-shot form.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from coupling.errors import NumericalError, UserError
+from coupling.grid import CellGrid
+from coupling.measure import regions
+from coupling.measure.params import MeasureParams
+from coupling.measure.raster import check_grains, disc_blocked, disc_coverage, smoothed_fraction
+
+#: Keys of the dict returned by :meth:`Measurer.measure` (the names used in summary.json
+#: and timeseries.csv), with units.
+MEASURE_UNITS: dict[str, str] = {
+    "regime": "1", "breakthrough": "bool",
+    "r_i_m": "m", "r_min_m": "m", "r_max_m": "m", "ratio": "1",
+    "A_i_m2": "m^2", "A_c_m2": "m^2", "k": "1", "k_density": "1",
+    "r_c_m": "m", "r_d_m": "m", "r_front_m": "m",
+    "max_displacement_m": "m", "n_grains": "1", "n_removed": "1",
+}
+
+
+def _get(snap: Any, key: str, default: Any = None) -> Any:
+    if isinstance(snap, Mapping):
+        return snap.get(key, default)
+    return getattr(snap, key, default)
+
+
+def _geometry(snap: Any) -> tuple[float, float]:
+    try:
+        r_in, r_out = float(_get(snap, "r_in_m")), float(_get(snap, "r_out_m"))
+    except (TypeError, ValueError):
+        raise UserError("snapshot: r_in_m and r_out_m (cell geometry, m) are required") from None
+    return r_in, r_out
+
+
+@dataclass
+class MeasureFields:
+    """Everything a measurement decided, for figures and debugging (rasters indexed [j, i])."""
+    empty_grid: CellGrid
+    fraction_grid: CellGrid
+    empty: np.ndarray              # bool, on empty_grid: the empty region connected to the inlet
+    coverage: np.ndarray           # pixel 2D solid fraction (exact overlap), on fraction_grid
+    rho_porosity: np.ndarray       # averaged fraction for r_c / r_d (NaN off the annulus)
+    rho_compaction: np.ndarray     # averaged fraction for A_c
+    central: np.ndarray            # bool: zone of porosity > threshold connected to the inlet
+    pockets: np.ndarray            # bool: decompaction pockets (r_d)
+    compacted: np.ndarray          # bool: solid fraction up by more than compaction_rel (A_c)
+    front: np.ndarray              # bool: the compacted zone connected to the centre
+    front_outline: list[np.ndarray] = field(default_factory=list)  # (N, 2) polylines [m]
+    values: dict[str, Any] = field(default_factory=dict)
+
+
+class Measurer:
+    """Measures of successive snapshots against one initial state.
+
+    Parameters
+    ----------
+    initial : snapshot or mapping
+        The initial state: ``x_m, y_m, r_m`` [m], optional ``id`` (int, to match grains; by
+        index otherwise), ``r_in_m, r_out_m`` [m].
+    params : MeasureParams
+    """
+
+    def __init__(self, initial: Any, params: MeasureParams | None = None) -> None:
+        self.params = params if params is not None else MeasureParams()
+        if not isinstance(self.params, MeasureParams):
+            raise UserError(f"Measurer: params must be MeasureParams, got {type(self.params).__name__}")
+        p = self.params
+        self.r_in_m, self.r_out_m = _geometry(initial)
+        try:
+            self.empty_grid = CellGrid(r_in_m=self.r_in_m, r_out_m=self.r_out_m, h_m=p.empty_pixel_m)
+            self.fraction_grid = CellGrid(r_in_m=self.r_in_m, r_out_m=self.r_out_m, h_m=p.fraction_h_m)
+        except ValueError as exc:
+            raise UserError(f"Measurer: {exc}") from None
+        x0, y0, r0 = check_grains(_get(initial, "x_m"), _get(initial, "y_m"), _get(initial, "r_m"),
+                                  what="initial packing")
+        self._x0, self._y0 = x0, y0
+        self._id0 = self._ids(initial, x0.size)
+        g = self.fraction_grid
+        rr = g.radius()
+        self.support = (rr >= self.r_in_m) & (rr <= self.r_out_m)
+        self.coverage0 = disc_coverage(g, x0, y0, r0)
+        self.rho_p0 = smoothed_fraction(g, self.coverage0, self.support, p.porosity_smoothing_m)
+        self.rho_c0 = smoothed_fraction(g, self.coverage0, self.support, p.compaction_smoothing_m)
+        # The initial empty region by the same rule: its area (hole plus the ragged pockets
+        # the crown cut leaves at the inlet) is what A_i subtracts, so A_i(t=0) = 0.
+        eg = self.empty_grid
+        er = eg.radius()
+        self.annulus_e = (er >= self.r_in_m) & (er <= self.r_out_m)
+        empty0, _ = regions.empty_region(eg, disc_blocked(eg, x0, y0, r0, p.empty_probe_radius_m),
+                                         p.empty_probe_radius_m)
+        self.A_i0_m2 = float(np.count_nonzero(empty0 & self.annulus_e)) * eg.cell_area_m2
+
+    @staticmethod
+    def _ids(snap: Any, n: int) -> np.ndarray | None:
+        ids = _get(snap, "id")
+        if ids is None:
+            return None
+        ids = np.asarray(ids).ravel()
+        if ids.size != n:
+            raise UserError(f"snapshot: id has {ids.size} entries for {n} grains")
+        return ids.astype(np.int64)
+
+    def _displacement(self, x, y, ids) -> tuple[float, int]:
+        """Largest displacement [m] of grains present in both states, and initial grains gone."""
+        if ids is None or self._id0 is None:
+            if x.size != self._x0.size:
+                raise UserError("snapshot: grain count changed and no grain ids given; "
+                                "cannot match grains to the initial state (store 'id')")
+            return float(np.max(np.hypot(x - self._x0, y - self._y0))), 0
+        order = np.argsort(self._id0)
+        pos = np.searchsorted(self._id0, ids, sorter=order)
+        pos = np.clip(pos, 0, self._id0.size - 1)
+        k = order[pos]
+        found = self._id0[k] == ids
+        # A grain unknown to the initial state (none in a normal run) counts as displaced.
+        d = np.where(found, np.hypot(x - self._x0[k], y - self._y0[k]), np.inf)
+        n_gone = int(self._id0.size - np.count_nonzero(found))
+        return (float(d.max()) if d.size else 0.0), n_gone
+
+    def fields(self, snap: Any) -> MeasureFields:
+        """All regions and measures of one snapshot (see MeasureFields)."""
+        p = self.params
+        r_in, r_out = _geometry(snap)
+        if not (math.isclose(r_in, self.r_in_m) and math.isclose(r_out, self.r_out_m)):
+            raise UserError(f"snapshot: cell geometry (r_in {r_in}, r_out {r_out}) differs from the "
+                            f"initial state's ({self.r_in_m}, {self.r_out_m})")
+        x, y, r = check_grains(_get(snap, "x_m"), _get(snap, "y_m"), _get(snap, "r_m"), what="snapshot")
+        ids = self._ids(snap, x.size)
+        max_disp, n_removed = self._displacement(x, y, ids)
+
+        # Empty region (A_i, r_i, r_min, r_max, breakthrough).
+        eg = self.empty_grid
+        blocked = disc_blocked(eg, x, y, r, p.empty_probe_radius_m)
+        empty, breakthrough = regions.empty_region(eg, blocked, p.empty_probe_radius_m)
+        A_i = float(np.count_nonzero(empty & self.annulus_e)) * eg.cell_area_m2 - self.A_i0_m2
+        r_min, r_max = regions.boundary_radii(eg, empty)
+        if breakthrough:
+            r_max = r_out
+
+        # Solid-fraction measures (A_c, r_c, r_d, k).
+        g = self.fraction_grid
+        cov = disc_coverage(g, x, y, r)
+        out = fraction_measures_on(g, cov, self.coverage0, p, support=self.support,
+                                   rho_p0=self.rho_p0, rho_c0=self.rho_c0)
+        fr = out.pop("_fields")
+        A_c = out["A_c_m2"]
+        k = A_i / A_c if A_c > 0 else float("nan")
+
+        ratio = r_max / r_min if r_min > 0 else float("inf")
+        if max_disp < p.displacement_threshold_m and n_removed == 0:
+            regime = 1
+        elif breakthrough:
+            regime = 4
+        elif ratio > p.ratio_threshold:
+            regime = 3
+        else:
+            regime = 2
+        values = {
+            "regime": regime, "breakthrough": breakthrough,
+            "r_i_m": r_max, "r_min_m": r_min, "r_max_m": r_max, "ratio": ratio,
+            "A_i_m2": A_i, "A_c_m2": A_c, "k": k, "k_density": out["k_density"],
+            "r_c_m": out["r_c_m"], "r_d_m": out["r_d_m"], "r_front_m": out["r_front_m"],
+            "max_displacement_m": max_disp, "n_grains": int(x.size), "n_removed": n_removed,
+        }
+        t = _get(snap, "t_s")
+        if t is not None:
+            values = {"t_s": float(np.asarray(t))} | values
+        return MeasureFields(empty_grid=eg, fraction_grid=g, empty=empty, coverage=cov,
+                             front_outline=regions.front_outline(g, fr["front"]), values=values, **fr)
+
+    def measure(self, snap: Any) -> dict[str, Any]:
+        """The measures of one snapshot as a dict (keys: MEASURE_UNITS, plus t_s if given)."""
+        return self.fields(snap).values
+
+
+def measure_all(snapshot: Any, initial_snapshot: Any, params: MeasureParams | None = None) -> dict[str, Any]:
+    """One-shot measures of ``snapshot`` against ``initial_snapshot`` (see Measurer)."""
+    return Measurer(initial_snapshot, params).measure(snapshot)
+
+
+def _check_field(grid: CellGrid, a: Any, name: str, support: np.ndarray) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape != grid.shape:
+        raise UserError(f"{name}: shape {a.shape} does not match the grid {grid.shape}: the grid does "
+                        f"not cover the cell as the field was computed (r_out {grid.r_out_m} m, h {grid.h_m} m)")
+    bad = ~np.isfinite(a) & support
+    if bad.any():
+        raise NumericalError(f"{name}: {int(bad.sum())} non-finite value(s) (NaN/inf) inside the cell")
+    if (a[support] < 0).any():
+        raise UserError(f"{name}: negative solid fraction inside the cell (min {a[support].min():.3g})")
+    return a
+
+
+def fraction_measures_on(grid: CellGrid, rho: Any, rho0: Any, params: MeasureParams, *,
+                         support: np.ndarray | None = None, rho_p0: np.ndarray | None = None,
+                         rho_c0: np.ndarray | None = None) -> dict[str, Any]:
+    """A_c, r_c, r_d, r_front and k_density from a gridded 2D solid fraction and its initial one.
+
+    Works on any CellGrid: the fine measurement raster (what Measurer uses) or the pressure
+    grid's ``solid_fraction_2d`` (coarser; the smoothing lengths are in metres either way).
+    Returns a dict with A_c_m2 [m^2], r_c_m, r_d_m, r_front_m [m] (NaN when absent),
+    k_density [1] (eq. 9: mean relative rise of the solid fraction in the compacted front
+    zone), and '_fields' (the masks, used by Measurer).
+    """
+    p = params
+    if support is None:
+        rr = grid.radius()
+        support = (rr >= grid.r_in_m) & (rr <= grid.r_out_m)
+    rho = _check_field(grid, rho, "solid_fraction_2d", support)
+    rho0 = _check_field(grid, rho0, "initial solid_fraction_2d", support)
+    if rho_p0 is None:
+        rho_p0 = smoothed_fraction(grid, rho0, support, p.porosity_smoothing_m)
+    if rho_c0 is None:
+        rho_c0 = smoothed_fraction(grid, rho0, support, p.compaction_smoothing_m)
+    if not (rho0[support] > 0).any():
+        raise UserError("initial solid fraction is zero everywhere in the cell: empty initial packing")
+    rho_p = smoothed_fraction(grid, rho, support, p.porosity_smoothing_m)
+    rho_c = smoothed_fraction(grid, rho, support, p.compaction_smoothing_m)
+    central = regions.central_zone(grid, rho_p, p.central_porosity)
+    pockets = regions.decompaction_pockets(grid, rho_p, rho_p0, central, p.decompaction_fraction,
+                                           p.pocket_min_area_m2)
+    compacted = regions.compacted_region(rho_c, rho_c0, p.compaction_rel, p.compaction_min_initial) & support
+    # 3 sigma: the Gaussian's reach, beyond the ~1.5 sigma band that smoothing leaves
+    # between the emptied zone and the first compacted pixel.
+    front = regions.front_zone(grid, compacted, central, 3.0 * p.compaction_smoothing_m)
+    s0 = float(rho0[front].sum())
+    k_density = float(rho[front].sum() - s0) / s0 if s0 > 0 else float("nan")
+    return {
+        "A_c_m2": float(np.count_nonzero(compacted)) * grid.cell_area_m2,
+        "r_c_m": regions.outer_radius(grid, central),
+        "r_d_m": regions.inner_radius(grid, pockets),
+        "r_front_m": regions.outer_radius(grid, front),
+        "k_density": k_density,
+        "_fields": {"rho_porosity": rho_p, "rho_compaction": rho_c, "central": central,
+                    "pockets": pockets, "compacted": compacted, "front": front},
+    }
+
+
+def fraction_measures(grid: CellGrid, solid_fraction_2d: Any, initial_solid_fraction_2d: Any,
+                      params: MeasureParams | None = None) -> dict[str, float]:
+    """Public form of :func:`fraction_measures_on` without the masks."""
+    out = fraction_measures_on(grid, solid_fraction_2d, initial_solid_fraction_2d, params or MeasureParams())
+    out.pop("_fields")
+    return out

@@ -1,0 +1,143 @@
+"""The paper's regions on rasters, as pure functions of boolean/float arrays on a CellGrid.
+
+Connectivity is 4-neighbour (pixels sharing an edge) everywhere: a diagonal touch of two
+pixels is not a passage. Radii of a region are the extreme pixel-centre radii: for a region
+whose boundary spans many pixels the extreme lattice point lies much closer to the boundary
+than h (a half-pixel "correction" measurably overshoots; see docs/measures.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from coupling.grid import CellGrid
+
+_FOUR = ndimage.generate_binary_structure(2, 1)
+
+
+def disk_footprint(radius_px: float) -> np.ndarray:
+    """Boolean disc of pixel offsets with |offset| <= radius_px (structuring element)."""
+    k = int(np.floor(radius_px))
+    o = np.arange(-k, k + 1)
+    return (o[:, None] ** 2 + o[None, :] ** 2) <= radius_px ** 2 + 1e-9
+
+
+def components_touching(mask: np.ndarray, seed: np.ndarray) -> np.ndarray:
+    """Union of the 4-connected components of ``mask`` that contain a pixel of ``seed``."""
+    lab, _ = ndimage.label(mask, structure=_FOUR)
+    ids = np.unique(lab[seed & mask])
+    ids = ids[ids > 0]
+    return np.isin(lab, ids) if ids.size else np.zeros_like(mask)
+
+
+def empty_region(grid: CellGrid, blocked: np.ndarray, probe_radius_m: float) -> tuple[np.ndarray, bool]:
+    """Empty region connected to the inlet, and whether it reaches beyond the rim.
+
+    ``blocked``: pixels where a probe centre would touch a grain (see raster.disc_blocked).
+    The probe centres that can be reached from the inlet hole form the connected components
+    of the free pixels seeded in the hole; the empty region is the set swept by the probe
+    disc over those centres (binary dilation by the probe radius), plus the hole itself.
+    Breakthrough (regime 4): one such component also contains free pixels beyond the rim.
+    """
+    r = grid.radius()
+    free = ~blocked
+    reach = components_touching(free, r < grid.r_in_m)
+    beyond = r > grid.r_out_m + probe_radius_m
+    breakthrough = bool((reach & beyond).any())
+    empty = ndimage.binary_dilation(reach, structure=disk_footprint(probe_radius_m / grid.h_m))
+    empty |= r < grid.r_in_m
+    return empty, breakthrough
+
+
+def boundary_radii(grid: CellGrid, region: np.ndarray) -> tuple[float, float]:
+    """(r_min, r_max) of the outer boundary of ``region`` (holes filled), clipped to the rim.
+
+    r_max: largest centre radius inside; r_min: smallest centre radius of the pixels just
+    outside (4-neighbours), i.e. the radius of the largest centred disc inside the region.
+    """
+    r = grid.radius()
+    filled = ndimage.binary_fill_holes(region, structure=_FOUR)
+    inside = filled & (r <= grid.r_out_m)
+    if not inside.any():
+        return float("nan"), float("nan")
+    r_max = min(float(r[inside].max()), grid.r_out_m)
+    outside_edge = ndimage.binary_dilation(filled, structure=_FOUR) & ~filled
+    r_min = float(r[outside_edge].min()) if outside_edge.any() else grid.r_out_m
+    return max(r_min, 0.0), r_max
+
+
+def central_zone(grid: CellGrid, rho_bar: np.ndarray, porosity_threshold: float) -> np.ndarray:
+    """Zone connected to the inlet through points of averaged porosity 1 - rho_bar > threshold."""
+    r = grid.radius()
+    hole = r < grid.r_in_m
+    loose = hole | (np.nan_to_num(1.0 - rho_bar, nan=0.0) > porosity_threshold)
+    loose &= r <= grid.r_out_m
+    return components_touching(loose, hole)
+
+
+def outer_radius(grid: CellGrid, region: np.ndarray) -> float:
+    r = grid.radius()
+    sel = region & (r <= grid.r_out_m)
+    return min(float(r[sel].max()), grid.r_out_m) if sel.any() else float("nan")
+
+
+def decompaction_pockets(grid: CellGrid, rho_bar: np.ndarray, rho_bar0: np.ndarray | None, central: np.ndarray,
+                         fraction_threshold: float, min_area_m2: float) -> np.ndarray:
+    """Pockets with averaged solid fraction below the threshold, not connected to the central zone.
+
+    Points already below the threshold initially (the packing's ragged edge at the rim and
+    the inlet) are not decompacted and are excluded; so are pockets smaller than min_area_m2.
+    """
+    r = grid.radius()
+    low = (np.nan_to_num(rho_bar, nan=1.0) < fraction_threshold) & (r >= grid.r_in_m) & (r <= grid.r_out_m)
+    if rho_bar0 is not None:
+        low &= np.nan_to_num(rho_bar0, nan=0.0) >= fraction_threshold
+    low &= ~ndimage.binary_dilation(central, structure=_FOUR)
+    lab, nlab = ndimage.label(low, structure=_FOUR)
+    if nlab == 0:
+        return low
+    sizes = np.bincount(lab.ravel(), minlength=nlab + 1) * grid.cell_area_m2
+    big = sizes >= min_area_m2
+    big[0] = False
+    return big[lab]
+
+
+def inner_radius(grid: CellGrid, region: np.ndarray) -> float:
+    r = grid.radius()
+    return float(r[region].min()) if region.any() else float("nan")
+
+
+def compacted_region(rho_bar: np.ndarray, rho_bar0: np.ndarray, rel: float, min_initial: float) -> np.ndarray:
+    """Points where the averaged solid fraction rose by more than ``rel`` of the initial one."""
+    a = np.nan_to_num(rho_bar, nan=0.0)
+    a0 = np.nan_to_num(rho_bar0, nan=0.0)
+    return (a0 >= min_initial) & (a > (1.0 + rel) * a0)
+
+
+def front_zone(grid: CellGrid, compacted: np.ndarray, central: np.ndarray, reach_m: float) -> np.ndarray:
+    """The compacted zone that grows from the centre: the connected components of
+    ``compacted`` that come within ``reach_m`` of the central zone. Smoothing leaves a band
+    of about 1.5 smoothing lengths between the emptied zone and the first compacted pixel,
+    so reach_m must exceed that; isolated specks further out are dropped."""
+    if not central.any() or not compacted.any():
+        return np.zeros_like(compacted)
+    dist = ndimage.distance_transform_edt(~central) * grid.h_m
+    return components_touching(compacted, dist <= reach_m)
+
+
+def front_outline(grid: CellGrid, front: np.ndarray) -> list[np.ndarray]:
+    """Outline(s) of the compacted front: the outer boundary of ``front`` with holes filled.
+
+    Closed polylines in metres, each an (N, 2) array of (x, y), longest first; traced at
+    level 1/2 of the filled mask by contourpy (marching squares).
+    """
+    import contourpy
+
+    if not front.any():
+        return []
+    filled = ndimage.binary_fill_holes(front | (grid.radius() < grid.r_in_m), structure=_FOUR)
+    gen = contourpy.contour_generator(grid.xc, grid.yc, filled.astype(np.float64), line_type="Separate")
+    lines = [np.asarray(l) for l in gen.lines(0.5)]
+    lines.sort(key=lambda l: -len(l))
+    return lines
