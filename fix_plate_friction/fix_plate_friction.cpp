@@ -24,6 +24,7 @@
 
      w   = v + dt F_o/m           trial velocity without friction
      if  |m w/dt| <= B  : stick,  F_fric = -(F_o + m v/dt), so v(n+1/2) = 0
+                          (applied as v = 0 and net in-plane force 0: exact)
      else               : slide,  F_fric = -B w/|w|,
                           v(n+1/2) = w (1 - B dt/(m |w|))
 
@@ -269,17 +270,24 @@ void FixPlateFriction::apply(double dt_kick)
     const double sn = sqrt(sx * sx + sy * sy);
 
     double ffx, ffy, sliding;
-    if (sn <= bound) {                 // static: friction takes up the rest
+    if (sn <= bound) {
+      // static: the grain is (brought) at rest. Setting v = 0 and the net in-plane
+      // force to 0 is what v(n+1/2) = 0 means, without the round-off residue that
+      // v + dt (F_o + F_fric)/m would leave (a denormal of either sign).
       ffx = -sx;
       ffy = -sy;
+      f[i][0] = 0.0;
+      f[i][1] = 0.0;
+      v[i][0] = 0.0;
+      v[i][1] = 0.0;
       sliding = 0.0;
     } else {                           // sliding: full bound against the trial velocity
       ffx = -bound * sx / sn;
       ffy = -bound * sy / sn;
+      f[i][0] += ffx;
+      f[i][1] += ffy;
       sliding = 1.0;
     }
-    f[i][0] += ffx;
-    f[i][1] += ffy;
 
     out[COL_PPAR] = svol / (M_PI * r * r * gap_);
     out[COL_FX] = ffx;

@@ -1,3 +1,6 @@
+#ifndef _GNU_SOURCE
+#define _GNU_SOURCE 1   /* fopencookie */
+#endif
 /* ----------------------------------------------------------------------
    heleshaw plugin library: makes the project's fixes available to a stock
    LIGGGHTS-PUBLIC 3.8 shared library, and gives the Python binding the few
@@ -19,6 +22,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <unistd.h>
 
 #include "lammps.h"
 #include "modify.h"
@@ -50,30 +54,41 @@ template struct MemberAccess<ModifyFixMapTag, &Modify::fix_map>;
 template <typename T>
 Fix *create_fix(LAMMPS *lmp, int narg, char **arg) { return new T(lmp, narg, arg); }
 
-// --- echo of LIGGGHTS errors when its screen output is off ---------------
-// LIGGGHTS ends the process with exit(1) on an input error after writing
-// "ERROR: ..." to screen and log. A coupled run keeps the screen off, so the
-// message would only be in the log: an atexit hook copies those lines to
-// stderr, where the user sees them.
-char g_error_log[4096] = "";
-bool g_echo_registered = false;
+// --- LIGGGHTS errors when its screen output is off ------------------------
+// LIGGGHTS ends the process on an input error (Error::all: exit(1); Error::one:
+// MPI_Abort) after writing "ERROR ..." to its screen stream -- and Error::one
+// writes to the screen only, not to the log. A coupled run keeps the screen
+// off, so the message would be lost. Instead of no screen we give LIGGGHTS an
+// unbuffered stream (glibc fopencookie) that forwards its ERROR lines to
+// stderr at once and drops the rest, which stays in the log file.
+struct ErrorFilter {
+  std::string line;
+};
 
-void echo_errors_at_exit()
+ssize_t filter_write(void *cookie, const char *buf, size_t size)
 {
-  if (!g_error_log[0]) return;
-  FILE *fp = fopen(g_error_log, "r");
-  if (!fp) return;
-  char line[4096];
-  bool printed = false;
-  while (fgets(line, sizeof(line), fp)) {
-    if (strncmp(line, "ERROR", 5) == 0 || (printed && line[0] == ' ')) {
-      fprintf(stderr, "LIGGGHTS %s", line);
-      printed = true;
+  ErrorFilter *state = static_cast<ErrorFilter *>(cookie);
+  for (size_t k = 0; k < size; k++) {
+    state->line.push_back(buf[k]);
+    if (buf[k] == '\n') {
+      if (state->line.compare(0, 5, "ERROR") == 0) {
+        std::string out = "LIGGGHTS " + state->line;
+        ssize_t ignored = write(2, out.data(), out.size());
+        (void) ignored;
+      }
+      state->line.clear();
     }
   }
-  fclose(fp);
-  fflush(stderr);
+  return (ssize_t) size;
 }
+
+int filter_close(void *cookie)
+{
+  delete static_cast<ErrorFilter *>(cookie);
+  return 0;
+}
+
+std::map<void *, FILE *> g_filters;
 
 }  // namespace
 
@@ -126,22 +141,36 @@ double *heleshaw_fix_peratom_array(void *handle, const char *fix_id, int *ncols)
   return &fix->array_atom[0][0];
 }
 
-/* Copy the ERROR lines of this log file to stderr when the process exits. */
-void heleshaw_echo_errors_from(const char *log_path)
+/* Replace the (absent) screen stream of this instance by one that forwards
+   ERROR lines to stderr, and make its log line-buffered so that the log is
+   complete even if LIGGGHTS aborts. Undo with heleshaw_screen_release(). */
+int heleshaw_screen_errors_only(void *handle)
 {
-  if (!log_path) { g_error_log[0] = '\0'; return; }
-  strncpy(g_error_log, log_path, sizeof(g_error_log) - 1);
-  g_error_log[sizeof(g_error_log) - 1] = '\0';
-  if (!g_echo_registered) {
-    atexit(echo_errors_at_exit);
-    g_echo_registered = true;
-  }
+  LAMMPS *lmp = static_cast<LAMMPS *>(handle);
+  if (lmp->screen) return 0;              // a real screen already shows errors
+  cookie_io_functions_t io;
+  io.read = NULL;
+  io.write = filter_write;
+  io.seek = NULL;
+  io.close = filter_close;
+  FILE *fp = fopencookie(new ErrorFilter, "w", io);
+  if (!fp) return -1;
+  setvbuf(fp, NULL, _IONBF, 0);
+  lmp->screen = fp;
+  g_filters[handle] = fp;
+  if (lmp->logfile) setvbuf(lmp->logfile, NULL, _IOLBF, 0);
+  return 1;
 }
 
-/* Stop echoing (normal close: the log may be kept, but nothing failed). */
-void heleshaw_echo_errors_off(void)
+/* Call before lammps_close(): LIGGGHTS does not close a screen it did not open. */
+void heleshaw_screen_release(void *handle)
 {
-  g_error_log[0] = '\0';
+  std::map<void *, FILE *>::iterator it = g_filters.find(handle);
+  if (it == g_filters.end()) return;
+  LAMMPS *lmp = static_cast<LAMMPS *>(handle);
+  if (lmp->screen == it->second) lmp->screen = NULL;
+  fclose(it->second);
+  g_filters.erase(it);
 }
 
 const char *heleshaw_plugin_version(void)

@@ -22,8 +22,9 @@ rank: valid until the next LIGGGHTS command that runs, creates or deletes atoms
 LIGGGHTS ends the whole process (``exit(1)``) on an input error; it cannot be
 caught. So (1) callers validate what they generate before handing it over, (2) this
 module checks what it can cheaply (files exist, variable names, one command per call),
-and (3) when the screen output is off, the ERROR lines of the log are copied to stderr
-as the process exits, so the user always sees LIGGGHTS's own message.
+and (3) when the screen output is off, LIGGGHTS gets a screen stream that forwards its ERROR
+lines (and nothing else) to stderr at once, so the user always sees LIGGGHTS's own message,
+also from ``Error::one``, which aborts MPI without writing the log.
 """
 
 from __future__ import annotations
@@ -199,8 +200,8 @@ def load_plugin(comm=None):
         "heleshaw_has_fix_style": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_char_p]),
         "heleshaw_fix_external_forces": (_c_double_p, [ctypes.c_void_p, ctypes.c_char_p]),
         "heleshaw_fix_peratom_array": (_c_double_p, [ctypes.c_void_p, ctypes.c_char_p, _c_int_p]),
-        "heleshaw_echo_errors_from": (None, [ctypes.c_char_p]),
-        "heleshaw_echo_errors_off": (None, []),
+        "heleshaw_screen_errors_only": (ctypes.c_int, [ctypes.c_void_p]),
+        "heleshaw_screen_release": (None, [ctypes.c_void_p]),
         "heleshaw_plugin_version": (ctypes.c_char_p, []),
     }
     for name, (res, args) in sig.items():
@@ -229,8 +230,7 @@ class Liggghts:
         ``comm`` must make the same calls in the same order.
     screen : bool
         Keep LIGGGHTS's screen output (as the ``liggghts`` executable does). When False,
-        output goes to ``log_path`` only, and ERROR lines are copied to stderr if LIGGGHTS
-        ends the process.
+        output goes to ``log_path`` only, except ERROR lines, which go to stderr.
     log_path : str or Path, optional
         LIGGGHTS log file (``-log``); default: none when ``screen`` is True, a temporary
         file otherwise.
@@ -266,17 +266,17 @@ class Liggghts:
         self._h = handle
         self.log_path = None if log_path is None else str(log_path)
         if self._plugin is not None:
-            if not screen and self.comm.Get_rank() == 0:
-                self._plugin.heleshaw_echo_errors_from(self.log_path.encode())
+            if not screen:
+                self._plugin.heleshaw_screen_errors_only(self._h)
             self._plugin.heleshaw_register_fixes(self._h)
 
     # --- lifetime ------------------------------------------------------------------------
     def close(self) -> None:
         if getattr(self, "_h", None) is not None and self._h.value:
+            if self._plugin is not None:
+                self._plugin.heleshaw_screen_release(self._h)
             self._lib.lammps_close(self._h)
             self._h = None
-            if self._plugin is not None:
-                self._plugin.heleshaw_echo_errors_off()
             if self._tmp_log and self.comm.Get_rank() == 0:
                 try:
                     os.unlink(self._tmp_log)

@@ -1,0 +1,51 @@
+"""Small scenes on the real LIGGGHTS library, for the integration tests.
+
+Every scene is the project's own setup script liggghts_inputs/hele_shaw_layer.in read
+on a data file written here, so the tests exercise exactly what the injection runs use.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from coupling.engine import Liggghts
+from coupling.engine.datafile import write_data
+
+REPO = Path(__file__).resolve().parents[2]
+LAYER_SCRIPT = REPO / "liggghts_inputs" / "hele_shaw_layer.in"
+
+RHO_GLASS = 2600.0      # kg/m^3
+GAP_M = 1e-3
+DENSITY_2D = 2.0 / 3.0 * RHO_GLASS * GAP_M   # column-mass convention, see common docs
+
+
+def grain_mass(radius_m):
+    return np.pi * np.asarray(radius_m) ** 2 * DENSITY_2D
+
+
+def open_scene(tmp_path: Path, x, y, r, types=None, *, box=None, comm=None, **variables) -> Liggghts:
+    """A Liggghts instance with the layer set up on these grains (screen off, log in tmp)."""
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    r = np.broadcast_to(np.asarray(r, float), x.shape)
+    if box is None:
+        pad = 4 * r.max() + 1e-3
+        box = (x.min() - pad, x.max() + pad, y.min() - pad, y.max() + pad)
+    data = tmp_path / "scene.data"
+    rank = 0 if comm is None else comm.Get_rank()
+    if rank == 0:
+        write_data(data, x, y, r, DENSITY_2D, box_m=box, types=types)
+    if comm is not None:
+        comm.Barrier()
+    lmp = Liggghts(comm=comm, screen=False, log_path=tmp_path / f"log.{rank}.liggghts")
+    lmp.set_variables({"data_file": data, **variables})
+    lmp.file(LAYER_SCRIPT)
+    return lmp
+
+
+def by_id(lmp: Liggghts, array: np.ndarray) -> np.ndarray:
+    """Local per-atom array sorted by atom ID (a copy)."""
+    order = np.argsort(lmp.id)
+    return np.array(array[order])
