@@ -32,19 +32,23 @@ def components_touching(mask: np.ndarray, seed: np.ndarray) -> np.ndarray:
 
 
 def empty_region(grid: CellGrid, blocked: np.ndarray, probe_radius_m: float) -> tuple[np.ndarray, bool]:
-    """Empty region connected to the inlet, and whether it reaches beyond the rim.
+    """Empty region connected to the inlet, and whether it reaches the rim (breakthrough).
 
     ``blocked``: pixels where a probe centre would touch a grain (see raster.disc_blocked).
-    The probe centres that can be reached from the inlet hole form the connected components
-    of the free pixels seeded in the hole; the empty region is the set swept by the probe
-    disc over those centres (binary dilation by the probe radius), plus the hole itself.
-    Breakthrough (regime 4): one such component also contains free pixels beyond the rim.
+    The probe must lie wholly inside the cell (centre at r <= r_out - probe radius): the
+    region may not connect to itself around the outside of the rim, which would sweep in
+    the ragged gaps along the whole rim after a breakthrough. The probe centres reachable
+    from the inlet hole are the connected components of the free pixels seeded in the hole;
+    the empty region is the set swept by the probe disc over them (binary dilation by the
+    probe radius, a whole number of pixels), plus the hole itself. Breakthrough (regime 4):
+    a reachable probe centre lies in the outermost allowed pixel ring, i.e. the probe
+    touches the rim.
     """
     r = grid.radius()
-    free = ~blocked
+    r_lim = grid.r_out_m - probe_radius_m
+    free = ~blocked & (r <= r_lim)
     reach = components_touching(free, r < grid.r_in_m)
-    beyond = r > grid.r_out_m + probe_radius_m
-    breakthrough = bool((reach & beyond).any())
+    breakthrough = bool((reach & (r > r_lim - grid.h_m)).any())
     empty = ndimage.binary_dilation(reach, structure=disk_footprint(probe_radius_m / grid.h_m))
     empty |= r < grid.r_in_m
     return empty, breakthrough

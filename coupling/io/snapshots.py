@@ -1,0 +1,185 @@
+"""Run-folder snapshots: ``RUN_DIR/snapshots/snap_NNNNNN.npz``, one per output step.
+
+Format (numpy .npz, compressed; every array named with its unit):
+
+=================  =========  ===========================================================
+key                shape      meaning
+=================  =========  ===========================================================
+t_s                ()         time since the injection started [s]
+x_m, y_m           (N,)       grain centres [m] (cell centred on the origin)
+r_m                (N,)       grain radii [m]
+vx_m_s, vy_m_s     (N,)       grain velocities [m/s]
+id                 (N,)       grain ids (int64), stable over the run
+r_in_m, r_out_m    ()         inlet and rim radii [m]
+h_m                ()         pressure-grid cell size [m]: ``CellGrid(r_in_m, r_out_m, h_m)``
+pressure_pa        (n, n)     absolute gas pressure [Pa], [j, i] on that grid
+solid_fraction_2d  (n, n)     2D solid fraction [1] on that grid
+-- optional --
+p_par_pa           (N,)       in-plane grain pressure P_par [Pa] (eq. 5-6)
+friction_N         (N,)       plate friction force magnitude on the grain [N]
+sliding            (N,)       1 if the grain slides on the plates, 0 if static (int8)
+fx_drag_N, fy_drag_N (N,)     drag force on the grain [N] (eq. 4)
+permeability_m2    (n, n)     permeability [m^2] (eq. 3)
+ux_m_s, uy_m_s     (n, n)     gridded solid velocity [m/s]
+overpressure_pa    ()         imposed inlet overpressure [Pa]
+p_atm_pa           ()         atmospheric pressure [Pa] (default 101325)
+gap_m              ()         plate gap [m]
+bead_radius_m      ()         radius of the real beads for Carman-Kozeny [m]
+=================  =========  ===========================================================
+
+The first snapshot (lowest index) is the initial state. Files are written atomically.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from coupling.errors import UserError
+from coupling.grid import CellGrid
+from coupling.io.atomic import atomic_path
+
+GRAIN_KEYS = ("x_m", "y_m", "r_m", "vx_m_s", "vy_m_s", "id")
+FIELD_KEYS = ("pressure_pa", "solid_fraction_2d")
+SCALAR_KEYS = ("t_s", "r_in_m", "r_out_m", "h_m")
+REQUIRED = SCALAR_KEYS + GRAIN_KEYS + FIELD_KEYS
+OPTIONAL_GRAIN = ("p_par_pa", "friction_N", "sliding", "fx_drag_N", "fy_drag_N")
+OPTIONAL_FIELD = ("permeability_m2", "ux_m_s", "uy_m_s")
+OPTIONAL_SCALAR = ("overpressure_pa", "p_atm_pa", "gap_m", "bead_radius_m")
+ALLOWED = REQUIRED + OPTIONAL_GRAIN + OPTIONAL_FIELD + OPTIONAL_SCALAR
+P_ATM_PA = 101325.0
+
+_NAME = re.compile(r"^snap_(\d{6,})\.npz$")
+
+
+def snapshot_dir(run_dir: str | os.PathLike) -> Path:
+    return Path(run_dir) / "snapshots"
+
+
+def snapshot_path(run_dir: str | os.PathLike, index: int) -> Path:
+    return snapshot_dir(run_dir) / f"snap_{int(index):06d}.npz"
+
+
+@dataclass
+class Snapshot:
+    """One saved state; attributes are the keys of the format (optional ones may be None)."""
+    index: int
+    arrays: dict[str, np.ndarray] = field(repr=False)
+
+    def __getattr__(self, key: str) -> Any:
+        arrays = self.__dict__.get("arrays", {})
+        if key in arrays:
+            a = arrays[key]
+            return a.item() if a.ndim == 0 else a
+        if key in ALLOWED:
+            return None
+        raise AttributeError(key)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        v = getattr(self, key) if key in ALLOWED else None
+        return default if v is None else v
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.arrays
+
+    @property
+    def grid(self) -> CellGrid:
+        """The pressure grid the fields live on."""
+        return CellGrid(r_in_m=float(self.r_in_m), r_out_m=float(self.r_out_m), h_m=float(self.h_m))
+
+    @property
+    def p_atm(self) -> float:
+        return float(self.get("p_atm_pa", P_ATM_PA))
+
+    @property
+    def n_grains(self) -> int:
+        return int(self.arrays["x_m"].size)
+
+
+def _validate(index: int, arrays: dict[str, Any]) -> dict[str, np.ndarray]:
+    if not (isinstance(index, (int, np.integer)) and index >= 0):
+        raise UserError(f"write_snapshot: index must be a non-negative integer, got {index!r}")
+    missing = [k for k in REQUIRED if k not in arrays]
+    if missing:
+        raise UserError(f"write_snapshot: missing key(s) {', '.join(missing)}")
+    unknown = sorted(set(arrays) - set(ALLOWED))
+    if unknown:
+        raise UserError(f"write_snapshot: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(ALLOWED)}")
+    out: dict[str, np.ndarray] = {}
+    for k, v in arrays.items():
+        if v is None:
+            continue
+        a = np.asarray(v)
+        out[k] = a.astype(np.int64) if k == "id" else a.astype(np.int8) if k == "sliding" else a.astype(np.float64)
+    for k in SCALAR_KEYS + OPTIONAL_SCALAR:
+        if k in out:
+            if out[k].size != 1:
+                raise UserError(f"write_snapshot: {k} must be a scalar, got shape {out[k].shape}")
+            out[k] = out[k].reshape(())
+            if not math.isfinite(float(out[k])):
+                raise UserError(f"write_snapshot: {k} is not finite ({float(out[k])})")
+    n = out["x_m"].size
+    for k in GRAIN_KEYS + OPTIONAL_GRAIN:
+        if k in out and out[k].shape != (n,):
+            raise UserError(f"write_snapshot: {k} has shape {out[k].shape}, expected ({n},) like x_m")
+    try:
+        grid = CellGrid(r_in_m=float(out["r_in_m"]), r_out_m=float(out["r_out_m"]), h_m=float(out["h_m"]))
+    except ValueError as exc:
+        raise UserError(f"write_snapshot: {exc}") from None
+    for k in FIELD_KEYS + OPTIONAL_FIELD:
+        if k in out and out[k].shape != grid.shape:
+            raise UserError(f"write_snapshot: {k} has shape {out[k].shape}; the grid "
+                            f"CellGrid(r_in_m, r_out_m, h_m) has {grid.shape}")
+    return out
+
+
+def write_snapshot(run_dir: str | os.PathLike, index: int, **arrays: Any) -> Path:
+    """Write ``RUN_DIR/snapshots/snap_{index:06d}.npz`` atomically; returns its path.
+
+    Keys: see the module docstring (required ones refused if missing, unknown ones refused).
+    """
+    data = _validate(index, arrays)
+    path = snapshot_path(run_dir, index)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **data)
+    return path
+
+
+def read_snapshot(path: str | os.PathLike) -> Snapshot:
+    path = Path(path)
+    m = _NAME.match(path.name)
+    if not m:
+        raise UserError(f"{path}: not a snapshot file name (snap_NNNNNN.npz)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: unreadable snapshot ({exc})") from None
+    missing = [k for k in REQUIRED if k not in arrays]
+    if missing:
+        raise UserError(f"{path}: snapshot lacks {', '.join(missing)}")
+    return Snapshot(index=int(m.group(1)), arrays=arrays)
+
+
+def snapshot_paths(run_dir: str | os.PathLike) -> list[Path]:
+    """Snapshot files of a run folder, in index order (temporary files ignored)."""
+    d = snapshot_dir(run_dir)
+    if not d.is_dir():
+        raise UserError(f"{run_dir}: no snapshots/ folder (is this a run folder?)")
+    paths = [p for p in d.iterdir() if _NAME.match(p.name)]
+    if not paths:
+        raise UserError(f"{d}: no snapshot files snap_NNNNNN.npz")
+    return sorted(paths, key=lambda p: int(_NAME.match(p.name).group(1)))
+
+
+def read_snapshots(run_dir: str | os.PathLike) -> Iterator[Snapshot]:
+    """Iterate over a run folder's snapshots in index order (the first is the initial state)."""
+    for p in snapshot_paths(run_dir):
+        yield read_snapshot(p)
