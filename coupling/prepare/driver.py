@@ -40,7 +40,7 @@ ALGORITHM_VERSION = 1
 
 #: Lowest bulk 2D fraction the DEM rain has given (measured, docs/preparation.md): used to
 #: refuse, before anything runs, a target the raw packing cannot reach.
-RAW_FRACTION_FLOOR = 0.83
+RAW_FRACTION_FLOOR = 0.84
 
 #: Largest number of grains a prepare accepts (memory and time guard).
 MAX_GRAINS = 2_000_000
@@ -206,6 +206,7 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
             f"{num.width_m:.3g} m wide periodic box, kn {num.kn_n_m:.4g} N/m, dt {num.dt_s:.3g} s, "
             f"{nprocs} rank(s), engine {engine}")
         pile = rain(cell, packing, sizes, work, nprocs=nprocs, engine=engine)
+        num = pile.numerics
         say(f"prepare: pile at rest after {pile.steps} steps ({pile.steps * num.dt_s:.3g} s), "
             f"DEM wall time {pile.wall_time_s:.1f} s")
         lowest_top = check_pile_covers_cell(cell, pile.width_m, pile.x_m, pile.y_m, pile.r_m, sizes.d_max_m)
@@ -274,6 +275,7 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
                 "kn_n_m": num.kn_n_m,
                 "gamman_per_s": num.gamman_per_s,
                 "dt_s": num.dt_s,
+                "fall_steps": num.min_steps,
                 "steps": pile.steps,
                 "physical_time_s": pile.steps * num.dt_s,
                 "ke_mean_final_j": pile.ke_mean_j,

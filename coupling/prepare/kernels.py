@@ -19,7 +19,7 @@ def draw_diameters(n: int, d_min_m: float, d_max_m: float, rng: np.random.Genera
 
 
 def rain_cloud(diameters_m: np.ndarray, width_m: float, clearance_m: float,
-               rng: np.random.Generator, row_slack: float = 1.15) -> tuple[np.ndarray, np.ndarray]:
+               rng: np.random.Generator, row_slack: float = 1.05) -> tuple[np.ndarray, np.ndarray]:
     """Initial positions of the raining grains: loose horizontal rows above the floor, no overlap.
 
     Grains are taken in order and put in rows across the periodic width: a row takes grains while

@@ -110,7 +110,7 @@ class PackingParams:
         After the fall, a weak background drag (time m_mean/gamma = sqrt(d_mean/g)) helps the
         frictionless pile come to rest; it does not act while the grains fall and land.
     max_settle_time_s : float
-        Physical time allowed after the fall for settling; beyond it the rain fails.
+        Physical time allowed for the fall and the settling; beyond it the rain fails.
     top_margin_d : float
         The pile is filled this many mean diameters above the top of the square that is cut
         out (the loose surface layer stays out of the cell).
@@ -123,11 +123,11 @@ class PackingParams:
     shrink: bool = True
     target_fraction_2d: float = 0.75
     restitution: float = 0.1
-    overlap_ratio: float = 0.004
-    steps_per_collision: float = 10.0
-    settle_ke_ratio: float = 1e-6
+    overlap_ratio: float = 0.008
+    steps_per_collision: float = 8.0
+    settle_ke_ratio: float = 1e-5
     settle_drag: bool = True
-    max_settle_time_s: float = 1.0
+    max_settle_time_s: float = 2.0
     top_margin_d: float = 4.0
 
     def __post_init__(self) -> None:

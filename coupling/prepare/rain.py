@@ -7,6 +7,7 @@ bottom of the pile is the cell (its centre, (r_out, r_out), becomes the inlet).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -39,7 +40,7 @@ class RainNumerics:
     dt_s: float
     min_steps: int          # the fall
     check_every: int
-    max_steps: int
+    max_steps: int          # the fall and the settling, at most
     ke_mean_max_j: float    # rest threshold, mean kinetic energy per grain [J]
     skin_m: float
     settle_gamma_n_s_m: float  # background drag after the fall [N s/m]
@@ -67,12 +68,11 @@ def rain_numerics(cell: CellParams, packing: PackingParams, sizes: GrainSizes) -
     q = -math.log(packing.restitution) / math.pi
     omega_mean = math.sqrt(kn / (0.5 * m_mean))
     gamman = 2.0 * omega_mean * q / math.sqrt(1.0 + q * q)
-    # The cloud is about (1/0.55) times as high as the pile; its top falls the difference.
-    fall_height = fill_height * (FILL_FRACTION_ESTIMATE / 0.5 - 1.0)
-    t_fall = math.sqrt(2.0 * fall_height / G_M_S2)
-    min_steps = int(math.ceil(t_fall / dt))
+    # The fall: the cloud (rain_cloud, about 0.55 solid fraction) is about 0.85/0.55 times as
+    # high as the pile, its top falls the difference; rain() recomputes this from the actual cloud.
+    min_steps = fall_steps(fill_height * (FILL_FRACTION_ESTIMATE / 0.55 - 1.0), dt)
     check_every = max(100, int(math.ceil(0.005 / dt)))
-    max_steps = min_steps + int(math.ceil(packing.max_settle_time_s / dt))
+    max_steps = int(math.ceil(packing.max_settle_time_s / dt))
     ke_max = packing.settle_ke_ratio * m_mean * G_M_S2 * d_mean
     # drag time m_mean / gamma = the time to fall one diameter, sqrt(d/g): slow modes are
     # damped within a few of these, while the pile's weight is still carried by contacts.
@@ -81,6 +81,11 @@ def rain_numerics(cell: CellParams, packing: PackingParams, sizes: GrainSizes) -
                         gamman_per_s=gamman, dt_s=dt, min_steps=min_steps, check_every=check_every,
                         max_steps=max_steps, ke_mean_max_j=ke_max, skin_m=0.25 * sizes.d_min_m,
                         settle_gamma_n_s_m=settle_gamma)
+
+
+def fall_steps(fall_height_m: float, dt_s: float) -> int:
+    """Steps for a grain at rest to fall ``fall_height_m`` freely (the first rest check comes after)."""
+    return int(math.ceil(math.sqrt(2.0 * max(fall_height_m, 0.0) / G_M_S2) / dt_s)) + 1
 
 
 def write_sphere_data(path: Path, x: np.ndarray, y: np.ndarray, d: np.ndarray, density: float,
@@ -129,8 +134,11 @@ def rain(cell: CellParams, packing: PackingParams, sizes: GrainSizes, workdir: P
     num = rain_numerics(cell, packing, sizes)
     rng = np.random.default_rng(packing.seed)
     d = kernels.draw_diameters(num.n_grains, sizes.d_min_m, sizes.d_max_m, rng)
-    x, y = kernels.rain_cloud(d, num.width_m, clearance_m=0.05 * sizes.d_mean_m, rng=rng)
+    x, y = kernels.rain_cloud(d, num.width_m, clearance_m=0.02 * sizes.d_mean_m, rng=rng)
     top = float((y + 0.5 * d).max()) + sizes.d_max_m
+    min_steps = fall_steps(top - num.fill_height_m, num.dt_s)
+    num = dataclasses.replace(num, min_steps=min_steps,
+                              max_steps=max(num.max_steps, min_steps + num.check_every))
     box = (0.0, num.width_m, 0.0, top, -0.5 * sizes.d_max_m, 0.5 * sizes.d_max_m)
     write_sphere_data(workdir / "cloud.data", x, y, d, cell.density_2d, box, "rain cloud")
     variables = {
