@@ -1,0 +1,282 @@
+"""Grain <-> grid exchange: solid fraction and solid velocity on the grid, drag on the grains.
+
+Pure functions of numpy arrays (no MPI, no files, no LIGGGHTS). Under MPI each rank calls
+``deposit`` on its own grains and the driver sums the returned AREA-weighted fields across
+ranks (see ``deposit_sums``); ``drag_forces`` needs only the grains of the rank and the
+global grid fields.
+
+Grains to grid (``deposit``)
+    The 2D solid fraction of a cell is the area of all disc/cell intersections in it divided
+    by the cell area, computed EXACTLY (closed-form disc/rectangle overlap, see
+    ``coupling.pressure.geometry.disc_cell_overlaps``). No smoothing kernel is applied:
+    the exact overlap is already a kernel of width one grain diameter plus one cell, and it
+    conserves area exactly: the sum over cells of ``rho_2d * h^2`` equals the sum of the disc
+    areas inside the grid to round-off. Parts of discs outside the grid are clipped (dropped).
+    The solid velocity of a cell is the area-weighted mean velocity of the solid in it
+    (0 where there is no solid).
+
+Grid to grains (``drag_forces``)
+    Paper eq. 4: the drag on a grain is -grad P / n with n the 3D number density, i.e.
+    -grad P times the volume of gas+solid that the grain stands for. A grain of disc area
+    pi r^2 standing in a layer of 2D solid fraction rho_2d stands for the area pi r^2 / rho_2d
+    of the layer, i.e. the volume d pi r^2 / rho_2d (d: plate gap). This is the same share
+    A_share = pi r^2 / rho_2d that gives the grain mass m = rho_glass * rho_3d * d * A_share =
+    (2/3) rho_glass d pi r^2 in the DEM (common conventions), so force and mass are consistent:
+        F_i = -d * sum_c A_ic * (grad P)_c / max(rho_eff_c, rho_min_2d),
+    a sum over the cells c the disc overlaps, A_ic the overlap area. For a disc inside one
+    cell this is exactly -grad P d pi r^2 / max(rho_2d, rho_min_2d). The overlap weights make
+    the drag the adjoint of the deposition, so the total drag on the grains equals
+    -d h^2 sum_c (grad P)_c min(1, rho_eff_c / rho_min_2d): on a bed with rho >= rho_min
+    it is exactly the force of the pressure drop on the bed (pressure drop x cross-section).
+    ``rho_eff_c`` is the solid fraction of the part of the cell inside the annulus (cells cut
+    by the inlet or rim circle are only partly bed; ``domain_area_fraction``).
+    The cell pressure gradient is the mean of the two face gradients on each axis; across a
+    face cut by a circle the boundary value is placed at the circle (cut distance theta h),
+    as in the solver. It assumes that inactive cells hold their boundary pressure, as the
+    pressure returned by ``PressureSolver`` does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coupling.grid import CellGrid
+from coupling.pressure.geometry import (StencilOverlaps, boundary_geometry, disc_cell_overlaps,
+                                        domain_area_fraction)
+from coupling.pressure.params import InvalidInputError
+
+__all__ = ["grain_overlaps", "deposit", "deposit_sums", "fields_from_sums", "drag_forces",
+           "cell_pressure_gradient", "interpolate_cell_field", "effective_solid_fraction",
+           "RHO_MIN_2D"]
+
+#: rho_min (3D) = 0.25 (paper IV.A) expressed as a 2D fraction: 0.25 / (2/3).
+RHO_MIN_2D = 0.375
+
+
+def _check_grid(grid: CellGrid) -> None:
+    if not isinstance(grid, CellGrid):
+        raise InvalidInputError(f"grid must be a coupling.grid.CellGrid, got {type(grid).__name__}")
+
+
+def _grain_arrays(names_values, n_expected=None):
+    out = []
+    for name, v in names_values:
+        a = np.asarray(v, dtype=float)
+        if a.ndim != 1:
+            raise InvalidInputError(f"{name} must be a 1D array (one value per grain), got shape {a.shape}")
+        if n_expected is None:
+            n_expected = a.size
+        if a.size != n_expected:
+            raise InvalidInputError(f"{name} has {a.size} values but the grains number {n_expected}")
+        if not np.all(np.isfinite(a)):
+            bad = int(np.flatnonzero(~np.isfinite(a))[0])
+            raise InvalidInputError(f"{name} must be finite: grain {bad} has {a[bad]!r}")
+        out.append(a)
+    return out
+
+
+def _check_field(name: str, field, grid: CellGrid, nonnegative: bool = False) -> np.ndarray:
+    a = np.asarray(field, dtype=float)
+    if a.shape != grid.shape:
+        raise InvalidInputError(f"{name} must have the grid's shape {grid.shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        j, i = np.argwhere(~np.isfinite(a))[0]
+        raise InvalidInputError(f"{name} must be finite: cell (j={j}, i={i}) holds {a[j, i]!r}")
+    if nonnegative and a.min() < 0:
+        j, i = np.unravel_index(int(np.argmin(a)), a.shape)
+        raise InvalidInputError(f"{name} must be >= 0: cell (j={j}, i={i}) holds {a[j, i]!r}")
+    return a
+
+
+def grain_overlaps(grid: CellGrid, x_m, y_m, r_m) -> list[StencilOverlaps]:
+    """Exact disc/cell overlaps of the grains (reusable by ``deposit`` and ``drag_forces``).
+
+    Positions and radii [m]; radii must be > 0. Compute once per coupling interval and pass
+    as ``overlaps=`` to both functions to halve the exchange cost.
+    """
+    _check_grid(grid)
+    x, y, r = _grain_arrays((("x_m", x_m), ("y_m", y_m), ("r_m", r_m)))
+    if r.size and r.min() <= 0:
+        bad = int(np.argmin(r))
+        raise InvalidInputError(f"r_m must be > 0: grain {bad} has radius {r[bad]!r} m")
+    return disc_cell_overlaps(grid, x, y, r)
+
+
+def deposit_sums(grid: CellGrid, x_m, y_m, r_m, vx_m_s, vy_m_s, *, overlaps=None):
+    """Per-cell sums (solid area [m^2], area * vx, area * vy [m^3/s]), flattened, shape (n*n,).
+
+    These are the quantities to sum across MPI ranks; ``fields_from_sums`` turns the totals
+    into solid fraction and velocities.
+    """
+    ov = _overlaps_of(grid, x_m, y_m, r_m, overlaps)
+    vx, vy = _grain_arrays((("vx_m_s", vx_m_s), ("vy_m_s", vy_m_s)), np.asarray(x_m).size)
+    size = grid.n * grid.n + 1          # + the dummy slot of cells outside the grid
+    area = np.zeros(size)
+    ax = np.zeros(size)
+    ay = np.zeros(size)
+    for o in ov:
+        c = o.cells.ravel()
+        a = o.areas
+        area += np.bincount(c, a.ravel(), minlength=size)
+        ax += np.bincount(c, (a * vx[o.grains, None, None]).ravel(), minlength=size)
+        ay += np.bincount(c, (a * vy[o.grains, None, None]).ravel(), minlength=size)
+    return area[:-1], ax[:-1], ay[:-1]
+
+
+def fields_from_sums(grid: CellGrid, area_m2, area_vx, area_vy):
+    """(solid_fraction_2d, ux_m_s, uy_m_s), each grid.shape, from the summed cell areas."""
+    area = np.asarray(area_m2, dtype=float).reshape(grid.shape)
+    has = area > 0
+    ux = np.zeros(grid.shape)
+    uy = np.zeros(grid.shape)
+    ux[has] = np.asarray(area_vx).reshape(grid.shape)[has] / area[has]
+    uy[has] = np.asarray(area_vy).reshape(grid.shape)[has] / area[has]
+    return area / grid.cell_area_m2, ux, uy
+
+
+def deposit(grid: CellGrid, x_m, y_m, r_m, vx_m_s, vy_m_s, *, overlaps=None):
+    """Grains -> grid: 2D solid fraction and solid velocity per cell.
+
+    Parameters
+    ----------
+    grid : CellGrid
+    x_m, y_m, r_m : (N,) arrays
+        Disc centres and radii [m].
+    vx_m_s, vy_m_s : (N,) arrays
+        Grain velocities [m/s].
+    overlaps : optional
+        The result of ``exchange.grain_overlaps`` for the same grains (saves recomputing it).
+
+    Returns
+    -------
+    (solid_fraction_2d, ux_m_s, uy_m_s), each of shape grid.shape: the exact disc-area
+    fraction of every cell (sum of ``rho_2d * h^2`` = sum of disc areas inside the grid, to
+    round-off; parts outside the grid are clipped), and the area-weighted mean solid velocity
+    [m/s] (0 in cells without solid). No smoothing.
+    """
+    _check_grid(grid)
+    sums = deposit_sums(grid, x_m, y_m, r_m, vx_m_s, vy_m_s, overlaps=overlaps)
+    return fields_from_sums(grid, *sums)
+
+
+def effective_solid_fraction(grid: CellGrid, solid_fraction_2d: np.ndarray) -> np.ndarray:
+    """2D solid fraction of the part of each cell inside the annulus r_in <= r <= r_out.
+
+    ``rho_2d / max(f, 1/2)`` with ``f`` the cell's area fraction inside the annulus: a cell
+    cut by the inlet circle is partly hole, one cut by the rim partly outside the cell, and
+    neither part holds grains; without this a half-cut cell of a dense bed would look like a
+    loose bed (too permeable, too much drag per grain). Active cells always have f >= 1/2.
+    """
+    return np.asarray(solid_fraction_2d, dtype=float) / np.maximum(domain_area_fraction(grid), 0.5)
+
+
+def cell_pressure_gradient(grid: CellGrid, pressure_pa, min_cut_fraction: float = 1e-3):
+    """(dP/dx, dP/dy) [Pa/m] per cell, each grid.shape.
+
+    Mean of the two face gradients on each axis. Faces between two active (or two inactive)
+    cells use the centre difference over h; a face crossed by the inlet or rim circle uses the
+    difference to the boundary value over the cut distance theta h, the inactive cell's value
+    being taken as the boundary value. Grid-edge faces count as zero gradient.
+    """
+    _check_grid(grid)
+    P = _check_field("pressure_pa", pressure_pa, grid)
+    n, h = grid.n, grid.h_m
+    geo = boundary_geometry(grid, min_cut_fraction)
+    gfx = np.zeros((n, n + 1))     # face i lies between cells i-1 and i
+    gfy = np.zeros((n + 1, n))
+    gfx[:, 1:-1] = (P[:, 1:] - P[:, :-1]) / h
+    gfy[1:-1, :] = (P[1:, :] - P[:-1, :]) / h
+    Pf = P.ravel()
+    for cf in (geo.inlet_faces, geo.rim_faces):
+        g = cf.sign * (Pf[cf.other] - Pf[cf.cell]) / (cf.theta * h)
+        j, i = np.divmod(cf.cell, n)
+        fwd = cf.sign > 0
+        xm = cf.axis == 0
+        sel = xm & fwd
+        gfx[j[sel], i[sel] + 1] = g[sel]
+        sel = xm & ~fwd
+        gfx[j[sel], i[sel]] = g[sel]
+        sel = ~xm & fwd
+        gfy[j[sel] + 1, i[sel]] = g[sel]
+        sel = ~xm & ~fwd
+        gfy[j[sel], i[sel]] = g[sel]
+    return 0.5 * (gfx[:, :-1] + gfx[:, 1:]), 0.5 * (gfy[:-1, :] + gfy[1:, :])
+
+
+def drag_forces(grid: CellGrid, pressure_pa, solid_fraction_2d, x_m, y_m, r_m, gap_m,
+                rho_min_2d: float = RHO_MIN_2D, *, overlaps=None):
+    """Grid -> grains: drag -grad P / n on every grain [N] (paper eq. 4).
+
+    Parameters
+    ----------
+    grid : CellGrid
+    pressure_pa : grid.shape array
+        Absolute pressure [Pa] as returned by ``PressureSolver`` (inactive cells hold the
+        boundary pressure).
+    solid_fraction_2d : grid.shape array
+        The 2D solid fraction of the same grains (``deposit``).
+    x_m, y_m, r_m : (N,) arrays
+        Grain centres and radii [m].
+    gap_m : float
+        Plate gap d [m].
+    rho_min_2d : float
+        Cutoff of the 2D solid fraction in the volume a grain stands for (0.375 = 0.25 / (2/3)).
+    overlaps : optional
+        ``exchange.grain_overlaps`` of the same grains.
+
+    Returns
+    -------
+    (fx_N, fy_N): force on the whole column of real beads the grain stands for [N],
+    F_i = -d * sum_c A_ic (grad P)_c / max(rho_eff_c, rho_min_2d) (module docstring).
+    """
+    _check_grid(grid)
+    if not (np.isfinite(gap_m) and gap_m > 0):
+        raise InvalidInputError(f"gap_m must be a positive finite number of metres, got {gap_m!r}")
+    if not (np.isfinite(rho_min_2d) and 0 < rho_min_2d < 1.5):
+        raise InvalidInputError(f"rho_min_2d must lie in (0, 1.5), got {rho_min_2d!r}")
+    rho = _check_field("solid_fraction_2d", solid_fraction_2d, grid, nonnegative=True)
+    ov = _overlaps_of(grid, x_m, y_m, r_m, overlaps)
+    gx, gy = cell_pressure_gradient(grid, pressure_pa)
+    w = 1.0 / np.maximum(effective_solid_fraction(grid, rho), rho_min_2d)
+    size = grid.n * grid.n
+    ax = np.zeros(size + 1)
+    ay = np.zeros(size + 1)
+    ax[:-1] = (-gap_m * gx * w).ravel()
+    ay[:-1] = (-gap_m * gy * w).ravel()
+    nx = np.asarray(x_m).size
+    fx = np.zeros(nx)
+    fy = np.zeros(nx)
+    for o in ov:
+        fx[o.grains] = np.einsum("gab,gab->g", o.areas, ax[o.cells])
+        fy[o.grains] = np.einsum("gab,gab->g", o.areas, ay[o.cells])
+    return fx, fy
+
+
+def _overlaps_of(grid, x_m, y_m, r_m, given):
+    """``given`` if not None (checked to cover the same number of grains), else computed."""
+    if given is None:
+        return grain_overlaps(grid, x_m, y_m, r_m)
+    n = np.asarray(x_m).size
+    count = sum(o.grains.size for o in given)
+    if count != n:
+        raise InvalidInputError(f"overlaps were computed for {count} grains, but {n} grains were given")
+    return given
+
+
+def interpolate_cell_field(grid: CellGrid, field, x_m, y_m) -> np.ndarray:
+    """Bilinear interpolation of a cell-centred field at points (x, y) [m].
+
+    Points beyond the outermost cell centres take the nearest edge values (clamped).
+    """
+    _check_grid(grid)
+    f = _check_field("field", field, grid)
+    x, y = _grain_arrays((("x_m", x_m), ("y_m", y_m)))
+    n, h = grid.n, grid.h_m
+    s = np.clip((x - grid.x0_m) / h - 0.5, 0.0, n - 1.0)
+    t = np.clip((y - grid.x0_m) / h - 0.5, 0.0, n - 1.0)
+    i = np.minimum(np.floor(s).astype(np.int64), n - 2)
+    j = np.minimum(np.floor(t).astype(np.int64), n - 2)
+    fs = s - i
+    ft = t - j
+    return ((1 - ft) * ((1 - fs) * f[j, i] + fs * f[j, i + 1])
+            + ft * ((1 - fs) * f[j + 1, i] + fs * f[j + 1, i + 1]))

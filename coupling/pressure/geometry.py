@@ -1,0 +1,278 @@
+"""Circles on the Cartesian ``CellGrid``: exact disc/cell overlaps and the cut-face boundary.
+
+Two geometric services, shared by the pressure solver and the grain/grid exchange:
+
+1. ``disc_cell_overlaps``: the EXACT area of the intersection of each disc with each grid
+   cell it touches, vectorised over many discs. The area of a disc inside the quadrant
+   ``{X <= x, Y <= y}`` has a closed form ``F(x, y)``; the overlap with a cell is the mixed
+   second difference of ``F`` over the cell's four corners. Because the differences telescope,
+   the overlaps of a disc sum (to round-off) to its area inside the grid.
+2. ``BoundaryGeometry``: how the two circles of the radial cell (inlet hole r_in, open rim
+   r_out) are represented on the grid. Cells are active when their centre lies in
+   r_in <= r <= r_out. A face between an active and an inactive cell is a *cut face*: the
+   circle crosses the segment joining the two centres at the fraction ``theta`` of a cell size
+   from the active centre; the solver puts the boundary value there (Shortley-Weller /
+   Gibou et al. 2002, symmetric variant), which keeps the matrix symmetric and the solution
+   second-order accurate although the circles are not grid lines.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from coupling.grid import CellGrid
+
+__all__ = ["disc_cell_overlaps", "domain_area_fraction", "BoundaryGeometry", "boundary_geometry"]
+
+
+def _half_segment(t: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """H(t) = int_0^t sqrt(r^2 - s^2) ds for |t| <= r: half the disc area with 0 <= X <= t.
+
+    Written with (r - t)(r + t) and atan2 rather than r^2 - t^2 and arcsin(t/r): near t = +-r
+    arcsin amplifies the rounding of t/r by 1/sqrt(eps), which cost 1e-9 of the disc area.
+    """
+    s = np.sqrt(np.maximum((r - t) * (r + t), 0.0))
+    return 0.5 * (t * s + r * r * np.arctan2(t, s))
+
+
+def _stencil_overlaps(ex: np.ndarray, ey: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Overlap areas of discs with the cells of a (k x k) stencil.
+
+    ``ex``, ``ey``: shape (N, k+1), stencil edge coordinates RELATIVE to the disc centres;
+    ``r``: shape (N,). Returns shape (N, k, k) areas indexed [disc, y cell, x cell].
+
+    With x, y clipped to [-r, r], the disc area in the quadrant {X <= x, Y <= y} is
+    F(x, y) = H(x) + pi r^2/4 + sign(y) M(x, |y|), where M(x, b) is the integral over
+    X in [-r, x] of min(b, sqrt(r^2 - X^2)). With xm = sqrt(r^2 - b^2),
+        M = pi r^2/4 + b xm - H(xm) + b clip(x, -xm, xm) + [|x| > xm] (H(x) - sign(x) H(xm)).
+    Terms that depend on x alone or on y alone cancel in the mixed second difference over a
+    cell's corners, so only  G = y clip(x, -xm, xm) + sign(y) [|x| > xm] (H(x) - sign(x) H(xm))
+    is formed on the (N, k+1, k+1) corners; every transcendental function is evaluated on the
+    (N, k+1) edge arrays only.
+    """
+    rr = r[:, None]
+    x = np.clip(ex, -rr, rr)
+    y = np.clip(ey, -rr, rr)
+    hx = _half_segment(x, rr)                             # (N, kx+1)
+    ya = np.abs(y)
+    xm = np.sqrt(np.maximum((rr - ya) * (rr + ya), 0.0))  # (N, ky+1)
+    hm = _half_segment(xm, rr)
+    X = x[:, None, :]            # x varies along the last axis
+    XM = xm[:, :, None]          # y varies along axis 1
+    G = np.minimum(np.maximum(X, -XM), XM)
+    G *= y[:, :, None]
+    outer = np.abs(X) > XM
+    T = np.sign(x)[:, None, :] * hm[:, :, None]
+    np.subtract(hx[:, None, :], T, out=T)
+    T *= outer
+    T *= np.sign(y)[:, :, None]
+    G += T
+    # Mixed second difference over the cell corners: rows are y edges, columns x edges.
+    D = G[:, :, 1:] - G[:, :, :-1]
+    A = D[:, 1:, :] - D[:, :-1, :]
+    # Cells the disc barely misses come out as +-1e-21 m^2 of cancellation noise; keep areas
+    # non-negative (the change is at round-off level, so the area budget still closes).
+    return np.maximum(A, 0.0, out=A)
+
+
+@dataclass(frozen=True)
+class StencilOverlaps:
+    """Overlaps of a group of discs sharing one stencil size k.
+
+    ``grains``: (m,) indices of the discs; ``cells``: (m, k, k) flat cell indices
+    ``j * n + i``, with cells outside the grid set to ``n * n`` (a dummy slot that callers
+    drop); ``areas``: (m, k, k) overlap areas [m^2].
+    """
+
+    grains: np.ndarray
+    cells: np.ndarray
+    areas: np.ndarray
+
+
+def disc_cell_overlaps(grid: CellGrid, x_m: np.ndarray, y_m: np.ndarray, r_m: np.ndarray,
+                       chunk: int = 32768) -> list[StencilOverlaps]:
+    """Exact overlap areas [m^2] between discs and the grid cells they touch.
+
+    Parameters
+    ----------
+    grid : CellGrid
+    x_m, y_m, r_m : arrays of shape (N,)
+        Disc centres and radii [m]; radii must be > 0.
+    chunk : int
+        Discs processed per batch (bounds temporaries to ~ 10 * chunk * (k+1)^2 doubles and
+        keeps them in cache).
+
+    Returns
+    -------
+    list of ``StencilOverlaps``, one per (stencil size, batch). Cells outside the grid point
+    to the dummy index ``n * n``: a disc partly outside the grid contributes only its area
+    inside the grid once the dummy slot is dropped.
+    """
+    x = np.asarray(x_m, dtype=float)
+    y = np.asarray(y_m, dtype=float)
+    r = np.asarray(r_m, dtype=float)
+    h = grid.h_m
+    x0 = grid.x0_m
+    n = grid.n
+    i0 = np.floor((x - r - x0) / h).astype(np.int64)
+    j0 = np.floor((y - r - x0) / h).astype(np.int64)
+    ki = np.floor((x + r - x0) / h).astype(np.int64) - i0 + 1
+    kj = np.floor((y + r - x0) / h).astype(np.int64) - j0 + 1
+    k_all = np.maximum(ki, kj)
+    out = []
+    for k in np.unique(k_all):
+        k = int(k)
+        sel_all = np.flatnonzero(k_all == k)
+        offs = np.arange(k + 1)
+        for c0 in range(0, sel_all.size, chunk):
+            sel = sel_all[c0:c0 + chunk]
+            si, sj = i0[sel], j0[sel]
+            ex = (x0 - x[sel])[:, None] + (si[:, None] + offs) * h
+            ey = (x0 - y[sel])[:, None] + (sj[:, None] + offs) * h
+            area = _stencil_overlaps(ex, ey, r[sel])
+            cells = (sj * n + si)[:, None, None] + (offs[:k] * n)[None, :, None] + offs[None, None, :k]
+            inside = (si >= 0) & (si + k <= n) & (sj >= 0) & (sj + k <= n)
+            if not inside.all():
+                ii = si[:, None, None] + offs[None, None, :k]
+                jj = sj[:, None, None] + offs[None, :k, None]
+                ok = (ii >= 0) & (ii < n) & (jj >= 0) & (jj < n)
+                cells = np.where(ok, cells, n * n)
+            out.append(StencilOverlaps(grains=sel, cells=cells, areas=area))
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def domain_area_fraction(grid: CellGrid) -> np.ndarray:
+    """Fraction of each cell's area inside the annulus r_in <= r <= r_out, shape grid.shape.
+
+    Exact (disc/cell overlaps of the two circles). The solid fraction of a cell cut by a circle
+    is divided by this fraction (clipped below at 1/2, the smallest value an ACTIVE cell can
+    have, since the cut line of a convex circle through a cell leaves at least half of the cell
+    on the centre's side), so that a half-empty boundary cell is not mistaken for a loose bed.
+    """
+    out = np.zeros(grid.n * grid.n)
+    for sign, R in ((1.0, grid.r_out_m), (-1.0, grid.r_in_m)):
+        for ov in disc_cell_overlaps(grid, np.zeros(1), np.zeros(1), np.array([R])):
+            keep = ov.cells < grid.n * grid.n
+            np.add.at(out, ov.cells[keep], sign * ov.areas[keep])
+    frac = np.clip(out / grid.cell_area_m2, 0.0, 1.0).reshape(grid.shape)
+    frac.setflags(write=False)
+    return frac
+
+
+@dataclass(frozen=True)
+class CutFaces:
+    """Faces between an active cell and an inactive one, crossed by a circle.
+
+    Arrays of shape (F,): ``cell`` flat index of the active cell, ``other`` flat index of the
+    inactive neighbour, ``unknown`` the active cell's unknown number, ``theta`` the distance
+    from the active centre to the circle along the face normal, in cell sizes (0 < theta <= 1),
+    ``axis`` 0 for x faces, 1 for y faces, ``sign`` +1 when the neighbour lies at +x (+y).
+    """
+
+    cell: np.ndarray
+    other: np.ndarray
+    unknown: np.ndarray
+    theta: np.ndarray
+    axis: np.ndarray
+    sign: np.ndarray
+
+
+@dataclass(frozen=True)
+class BoundaryGeometry:
+    """Active cells, interior faces and cut faces of the radial cell on a grid.
+
+    ``active``: bool (n, n); ``inlet``: cells with centre r < r_in; ``outside``: centre r > r_out.
+    ``unknown_of_cell``: flat cell -> unknown number (-1 if inactive); ``cell_of_unknown``.
+    ``faces_a``, ``faces_b``: unknown numbers of the two cells of each interior face
+    (b at +x or +y of a), ``faces_axis``. ``inlet_faces``, ``rim_faces``: CutFaces.
+    """
+
+    grid: CellGrid
+    active: np.ndarray
+    inlet: np.ndarray
+    outside: np.ndarray
+    unknown_of_cell: np.ndarray
+    cell_of_unknown: np.ndarray
+    faces_a: np.ndarray
+    faces_b: np.ndarray
+    faces_axis: np.ndarray
+    inlet_faces: CutFaces
+    rim_faces: CutFaces
+
+    @property
+    def n_unknowns(self) -> int:
+        return int(self.cell_of_unknown.size)
+
+
+def _crossing_theta(xa, ya, axis, sign, R, h):
+    """Fraction of h from centre (xa, ya) to the circle |p| = R along +-x or +-y."""
+    along = np.where(axis == 0, xa, ya)
+    across = np.where(axis == 0, ya, xa)
+    s = np.sqrt(np.maximum(R * R - across * across, 0.0))
+    # Both roots +-s; the crossing is the one between the two centres.
+    t1 = (s - along) * sign / h
+    t2 = (-s - along) * sign / h
+    ok1 = (t1 >= 0.0) & (t1 <= 1.0 + 1e-12)
+    return np.where(ok1, t1, t2)
+
+
+def _cut_faces(grid, active, target, R, unknown_of_cell, min_theta):
+    n = grid.n
+    xc = grid.xc
+    J, I = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    cells, others, axes, signs = [], [], [], []
+    for axis, (dj, di) in enumerate(((0, 1), (1, 0))):
+        for sign in (1, -1):
+            jb, ib = J + sign * dj, I + sign * di
+            inside = (jb >= 0) & (jb < n) & (ib >= 0) & (ib < n)
+            m = active & inside
+            m[m] = target[jb[m], ib[m]]
+            cells.append((J[m] * n + I[m]))
+            others.append(jb[m] * n + ib[m])
+            axes.append(np.full(m.sum(), axis))
+            signs.append(np.full(m.sum(), sign))
+    cell = np.concatenate(cells)
+    other = np.concatenate(others)
+    axis = np.concatenate(axes)
+    sign = np.concatenate(signs).astype(float)
+    xa = xc[cell % n]
+    ya = xc[cell // n]
+    theta = _crossing_theta(xa, ya, axis, sign, R, grid.h_m)
+    theta = np.clip(theta, min_theta, 1.0)
+    return CutFaces(cell=cell, other=other, unknown=unknown_of_cell[cell], theta=theta,
+                    axis=axis, sign=sign)
+
+
+@functools.lru_cache(maxsize=8)
+def boundary_geometry(grid: CellGrid, min_cut_fraction: float = 1e-3) -> BoundaryGeometry:
+    """The active set, faces and cut faces of ``grid`` (cached: grids are frozen)."""
+    n = grid.n
+    r = grid.radius()
+    inlet = r < grid.r_in_m
+    outside = r > grid.r_out_m
+    active = ~inlet & ~outside
+    flat_active = active.ravel()
+    cell_of_unknown = np.flatnonzero(flat_active)
+    unknown_of_cell = np.full(n * n, -1, dtype=np.int64)
+    unknown_of_cell[cell_of_unknown] = np.arange(cell_of_unknown.size)
+    fa, fb, fx = [], [], []
+    ua = unknown_of_cell.reshape(n, n)
+    # x faces: (j, i) - (j, i+1); y faces: (j, i) - (j+1, i)
+    m = active[:, :-1] & active[:, 1:]
+    fa.append(ua[:, :-1][m]); fb.append(ua[:, 1:][m]); fx.append(np.zeros(m.sum(), dtype=np.int64))
+    m = active[:-1, :] & active[1:, :]
+    fa.append(ua[:-1, :][m]); fb.append(ua[1:, :][m]); fx.append(np.ones(m.sum(), dtype=np.int64))
+    inlet_faces = _cut_faces(grid, active, inlet, grid.r_in_m, unknown_of_cell, min_cut_fraction)
+    rim_faces = _cut_faces(grid, active, outside, grid.r_out_m, unknown_of_cell, min_cut_fraction)
+    for a in (active, inlet, outside):
+        a.setflags(write=False)
+    return BoundaryGeometry(grid=grid, active=active, inlet=inlet, outside=outside,
+                            unknown_of_cell=unknown_of_cell, cell_of_unknown=cell_of_unknown,
+                            faces_a=np.concatenate(fa), faces_b=np.concatenate(fb),
+                            faces_axis=np.concatenate(fx), inlet_faces=inlet_faces,
+                            rim_faces=rim_faces)

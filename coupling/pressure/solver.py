@@ -1,0 +1,667 @@
+"""Implicit finite-volume solver of the ideal-gas Darcy equation (paper eq. 2-3).
+
+Equation (docs/pressure.md has the derivation). With phi = 1 - (2/3) rho_2d the porosity,
+u the solid velocity and kappa the Carman-Kozeny permeability, gas mass per unit volume is
+proportional to phi P (ideal gas, isothermal), so gas conservation reads
+
+    d(phi P)/dt + div(phi P u) = div(P kappa/mu grad P),                         (C)
+
+which, with solid continuity d(1-phi)/dt + div((1-phi) u) = 0, is exactly paper eq. 2,
+phi (dP/dt + u.grad P) = div(P kappa/mu grad P) - P div u. The solver discretises (C) so that
+gas mass is conserved exactly by the discrete fluxes, whatever the solid does.
+
+Discretisation
+- Unknowns on the active cells of the uniform grid (centre in r_in <= r <= r_out).
+- Diffusion flux through a face in the Kirchhoff form  P kappa/mu dP/dn = kappa/(2 mu) dQ/dn,
+  Q = P^2, with the harmonic mean of the two cells' kappa: the flux is LINEAR in Q, and the
+  steady problem is one linear solve. Faces cut by the inlet or rim circle carry the boundary
+  value Q_b at the circle, at the cut distance theta h (Shortley-Weller, symmetric form).
+- Advection flux phi P u.n through each face, upwind, u_f the mean of the two cells.
+- Backward Euler in time: h^2 (phi' P' - phi P)/dt + adv(P') + K Q' - g = 0, phi' from the
+  new solid fraction, phi from the old one.
+- Newton in Q: the Jacobian K + diag(h^2 phi'/(2 dt P) + advective outflow/(2P)) is symmetric
+  positive definite (the off-diagonal advection coupling, smaller than diffusion by the cell
+  Peclet number ~1e-5, is left to the iteration); linear solves by CG preconditioned with a
+  pyamg smoothed-aggregation hierarchy, reused across steps.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyamg
+import scipy.sparse as sp
+
+from coupling.errors import NumericalError
+from coupling.grid import CellGrid
+from coupling.pressure.geometry import boundary_geometry, domain_area_fraction
+from coupling.pressure.params import GasParams, InvalidInputError, SolverParams
+from coupling.pressure.permeability import carman_kozeny
+
+__all__ = ["PressureSolver", "SolveStats", "GasFlux"]
+
+
+@dataclass(frozen=True)
+class GasFlux:
+    """Gas flow through the two boundaries, counted as volume at P_atm (and as mass).
+
+    ``inlet_m3_s``: flow INTO the layer through the inlet circle; ``rim_m3_s``: flow OUT
+    through the rim; both in m^3/s of gas at P_atm and the gas temperature (normal volume),
+    i.e. (mass flow) / rho_air(P_atm); ``inlet_kg_s`` and ``rim_kg_s`` the same as mass using
+    ``GasParams.air_density_atm_kg_m3``. Each includes the Darcy flux and the gas carried by
+    the moving solid across the circle.
+    """
+
+    inlet_m3_s: float
+    rim_m3_s: float
+    inlet_kg_s: float
+    rim_kg_s: float
+
+
+@dataclass
+class SolveStats:
+    """What the last ``step`` or ``steady`` did.
+
+    ``newton_iterations``; ``linear_iterations`` (CG iterations of each Newton iteration);
+    ``hierarchy_rebuilt`` (an AMG setup happened in this solve); ``hierarchy_builds`` (total
+    since construction); ``max_update_pa`` (largest pressure change of the last Newton
+    iteration: the convergence measure, compared with ``SolverParams.tol_pa``);
+    ``residual`` (final nonlinear residual, 2-norm relative to the norm of the storage and
+    boundary terms); ``setup_time_s`` (AMG setups), ``solve_time_s`` (whole call);
+    ``flux`` (GasFlux of the new pressure); ``gas_storage_rate_m3_s`` (rate of change of the
+    gas in the layer, as volume at P_atm per second; 0 for steady); ``mass_imbalance``
+    (storage rate - (inflow - outflow), relative to the largest of the three; round-off
+    and solver tolerance only).
+    """
+
+    kind: str = ""
+    newton_iterations: int = 0
+    linear_iterations: list = field(default_factory=list)
+    hierarchy_rebuilt: bool = False
+    hierarchy_builds: int = 0
+    max_update_pa: float = math.nan
+    residual: float = math.nan
+    setup_time_s: float = 0.0
+    solve_time_s: float = 0.0
+    flux: GasFlux | None = None
+    gas_storage_rate_m3_s: float = 0.0
+    mass_imbalance: float = 0.0
+
+    @property
+    def total_linear_iterations(self) -> int:
+        return int(sum(self.linear_iterations))
+
+
+class PressureSolver:
+    """Gas pressure in the radial Hele-Shaw cell, one implicit interval at a time.
+
+    Parameters
+    ----------
+    grid : CellGrid
+        The shared grid; its ``r_in_m`` and ``r_out_m`` are the inlet and rim circles.
+    params : GasParams
+        Physics (overpressure, viscosity, bead radius, P_atm, gap).
+    solver_params : SolverParams, optional
+        Numerics (tolerances, AMG reuse policy, boundary kinds).
+
+    Fields passed in and out are arrays of shape ``grid.shape`` indexed [j, i]; pressures are
+    ABSOLUTE [Pa]; returned pressures hold, in inactive cells, the boundary pressure
+    (P_in in the inlet hole, P_atm beyond the rim).
+
+    Attributes
+    ----------
+    stats : SolveStats
+        Statistics of the last ``step``/``steady``.
+    """
+
+    def __init__(self, grid: CellGrid, params: GasParams, solver_params: SolverParams | None = None):
+        if not isinstance(grid, CellGrid):
+            raise InvalidInputError(f"grid must be a coupling.grid.CellGrid, got {type(grid).__name__}")
+        if not isinstance(params, GasParams):
+            raise InvalidInputError(f"params must be GasParams, got {type(params).__name__}")
+        sp_ = SolverParams() if solver_params is None else solver_params
+        if not isinstance(sp_, SolverParams):
+            raise InvalidInputError(f"solver_params must be SolverParams, got {type(sp_).__name__}")
+        if grid.r_in_m >= grid.r_out_m:   # CellGrid refuses this too; keep the solver's own guard
+            raise InvalidInputError(f"inlet radius r_in_m={grid.r_in_m} must be < rim radius r_out_m={grid.r_out_m}")
+        if grid.r_in_m / grid.h_m < sp_.min_inlet_radius_cells:
+            raise InvalidInputError(
+                f"grid cannot resolve the inlet: r_in/h = {grid.r_in_m / grid.h_m:.3g} cells < "
+                f"min_inlet_radius_cells={sp_.min_inlet_radius_cells} (h_m={grid.h_m}, r_in_m={grid.r_in_m}); "
+                f"refine the grid")
+        self.grid = grid
+        self.params = params
+        self.solver_params = sp_
+        self.stats = SolveStats()
+        geo = boundary_geometry(grid, sp_.min_cut_fraction)
+        self.geometry = geo
+        m = geo.n_unknowns
+        if m == 0:
+            raise InvalidInputError("the grid has no active cell between the inlet and the rim")
+        self._m = m
+        self._frac = np.maximum(domain_area_fraction(grid), 0.5)
+        # Cut faces that carry a Dirichlet value (the others are no-flux).
+        self._cuts = []
+        if sp_.inlet == "pressure":
+            self._cuts.append((geo.inlet_faces, params.p_inlet_pa))
+        if sp_.rim == "open":
+            self._cuts.append((geo.rim_faces, params.p_atm_pa))
+        self._face_cells_a = geo.cell_of_unknown[geo.faces_a]
+        self._face_cells_b = geo.cell_of_unknown[geo.faces_b]
+        self._n_xfaces = int(np.count_nonzero(geo.faces_axis == 0))
+        assert np.all(geo.faces_axis[:self._n_xfaces] == 0)
+        # Fixed CSR pattern of the m x m matrices: diagonal + both entries of each interior face.
+        fa, fb = geo.faces_a, geo.faces_b
+        rows = np.concatenate([np.arange(m), fa, fb])
+        cols = np.concatenate([np.arange(m), fb, fa])
+        tag = sp.csr_matrix((np.arange(1, rows.size + 1, dtype=float), (rows, cols)), shape=(m, m))
+        tag.sort_indices()
+        slot = np.empty(rows.size, dtype=np.int64)
+        slot[tag.data.astype(np.int64) - 1] = np.arange(rows.size)
+        self._indptr, self._indices = tag.indptr.copy(), tag.indices.copy()
+        self._slot_diag = slot[:m]
+        self._slot_ab = slot[m:m + fa.size]
+        self._slot_ba = slot[m + fa.size:]
+        # AMG state.
+        self._ml = None
+        self._ml_diag = None
+        self._rebuild_next = True
+        self._builds = 0
+        self._last_solid_fraction = None
+        # Last step's (input pressure, output pressure, dt) on the active cells, for the
+        # extrapolated Newton start when the caller chains steps.
+        self._history = None
+
+    # ------------------------------------------------------------------ public API
+    def initial_pressure(self) -> np.ndarray:
+        """P_atm everywhere except the inlet hole, which holds P_atm + overpressure [Pa]."""
+        P = np.full(self.grid.shape, self.params.p_atm_pa)
+        if self.solver_params.inlet == "pressure":
+            P[self.geometry.inlet] = self.params.p_inlet_pa
+        return P
+
+    def step(self, pressure_pa, solid_fraction_2d, ux, uy, dt_s, *,
+             solid_fraction_old_2d=None) -> np.ndarray:
+        """Advance the pressure over one implicit interval of ``dt_s`` seconds.
+
+        Parameters
+        ----------
+        pressure_pa : grid.shape
+            Absolute pressure at the start of the interval [Pa] (also the Newton start).
+        solid_fraction_2d : grid.shape
+            2D solid fraction at the END of the interval (``exchange.deposit``).
+        ux, uy : grid.shape
+            Solid velocity [m/s] (``exchange.deposit``).
+        dt_s : float
+            Interval [s].
+        solid_fraction_old_2d : grid.shape, optional
+            Solid fraction at the START of the interval, for the gas storage phi P. Default:
+            the solid fraction of the previous ``step``/``steady`` call, or, on the first
+            call, ``solid_fraction_2d`` (porosity frozen over the interval).
+
+        Returns
+        -------
+        New absolute pressure [Pa], grid.shape. Raises NumericalError if Newton does not
+        converge to ``tol_pa`` in ``max_newton_iterations``.
+        """
+        t0 = time.perf_counter()
+        if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
+            raise InvalidInputError(f"dt_s must be a positive finite number of seconds, got {dt_s!r}")
+        P_old = self._check_pressure(pressure_pa)
+        rho_new = self._check_solid_fraction("solid_fraction_2d", solid_fraction_2d)
+        if solid_fraction_old_2d is not None:
+            rho_old = self._check_solid_fraction("solid_fraction_old_2d", solid_fraction_old_2d)
+        elif self._last_solid_fraction is not None:
+            rho_old = self._last_solid_fraction
+        else:
+            rho_old = rho_new
+        ux = self._check_velocity("ux", ux)
+        uy = self._check_velocity("uy", uy)
+        guess = None
+        act = self.geometry.cell_of_unknown
+        if self._history is not None:
+            p_in, p_out, dt_prev = self._history
+            P_act = P_old.ravel()[act]
+            if np.array_equal(P_act, p_out):
+                # The caller continues from our last result: start Newton from the linear
+                # extrapolation in time, which is much closer to the answer than P^n.
+                guess = P_act + (p_out - p_in) * (float(dt_s) / dt_prev)
+                guess = np.maximum(guess, 0.5 * P_act)
+        P = self._newton(P_old, rho_new, rho_old, ux, uy, float(dt_s), "step", t0, guess)
+        self._history = (P_old.ravel()[act].copy(), P.ravel()[act].copy(), float(dt_s))
+        self._last_solid_fraction = rho_new.copy()
+        return P
+
+    def steady(self, solid_fraction_2d, *, pressure_guess_pa=None) -> np.ndarray:
+        """Steady pressure [Pa] on a frozen layer: div(P kappa/mu grad P) = 0 (no solid motion).
+
+        Linear in Q = P^2 (the Kirchhoff form); solved by CG+AMG to ``tol_pa``.
+        ``pressure_guess_pa`` is the starting guess (default ``initial_pressure()``).
+        """
+        t0 = time.perf_counter()
+        sp_ = self.solver_params
+        if sp_.inlet == "closed" and sp_.rim == "closed":
+            raise InvalidInputError("steady: with inlet and rim both closed the steady pressure is undefined")
+        rho = self._check_solid_fraction("solid_fraction_2d", solid_fraction_2d)
+        P0 = self.initial_pressure() if pressure_guess_pa is None else self._check_pressure(pressure_guess_pa)
+        zero = np.zeros(self.grid.shape)
+        P = self._newton(P0, rho, rho, zero, zero, None, "steady", t0)
+        self._last_solid_fraction = rho.copy()
+        return P
+
+    def boundary_fluxes(self, pressure_pa, solid_fraction_2d, ux=None, uy=None) -> GasFlux:
+        """Gas flow in through the inlet and out through the rim for a pressure field.
+
+        Volume at P_atm [m^3/s] and mass [kg/s]; includes the gas carried by the solid when
+        ``ux``, ``uy`` are given. See ``GasFlux``.
+        """
+        P = self._check_pressure(pressure_pa)
+        rho = self._check_solid_fraction("solid_fraction_2d", solid_fraction_2d)
+        zero = np.zeros(self.grid.shape)
+        ux = zero if ux is None else self._check_velocity("ux", ux)
+        uy = zero if uy is None else self._check_velocity("uy", uy)
+        phi, kappa = self._coefficients(rho)
+        return self._fluxes(P, phi, kappa, ux, uy)
+
+    def pressure_at(self, pressure_pa, x_m, y_m) -> np.ndarray:
+        """Pressure [Pa] interpolated (bilinear) at points (x, y) [m]."""
+        from coupling.exchange import interpolate_cell_field
+        return interpolate_cell_field(self.grid, self._check_pressure(pressure_pa),
+                                      np.atleast_1d(np.asarray(x_m, float)),
+                                      np.atleast_1d(np.asarray(y_m, float)))
+
+    def pressure_at_radius(self, pressure_pa, r_m: float, angle_rad: float | None = None,
+                           n_angles: int = 256) -> float:
+        """Pressure [Pa] at radius ``r_m``: at one angle (a point sensor) or, if ``angle_rad``
+        is None, averaged over ``n_angles`` points of the circle.
+
+        The paper's two sensors are at the inlet (r = 0 gives the inlet pressure) and in the
+        middle of the cell (e.g. r = r_out/2).
+        """
+        if not (math.isfinite(r_m) and r_m >= 0):
+            raise InvalidInputError(f"r_m must be a finite radius >= 0, got {r_m!r}")
+        if angle_rad is None:
+            a = 2 * np.pi * np.arange(n_angles) / n_angles
+        else:
+            a = np.array([float(angle_rad)])
+        return float(np.mean(self.pressure_at(pressure_pa, r_m * np.cos(a), r_m * np.sin(a))))
+
+    def gas_content_m3(self, pressure_pa, solid_fraction_2d) -> float:
+        """Gas in the active cells as volume at P_atm [m^3]: sum phi P h^2 d / P_atm."""
+        P = self._check_pressure(pressure_pa)
+        rho = self._check_solid_fraction("solid_fraction_2d", solid_fraction_2d)
+        phi, _ = self._coefficients(rho)
+        act = self.geometry.cell_of_unknown
+        return float(np.sum(phi.ravel()[act] * P.ravel()[act]) * self.grid.cell_area_m2
+                     * self.params.gap_m / self.params.p_atm_pa)
+
+    # ------------------------------------------------------------------ validation
+    def _check_field(self, name, a):
+        a = np.asarray(a, dtype=float)
+        if a.shape != self.grid.shape:
+            raise InvalidInputError(f"{name} must have the grid's shape {self.grid.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            j, i = np.argwhere(~np.isfinite(a))[0]
+            raise InvalidInputError(f"{name} must be finite: cell (j={j}, i={i}) holds {a[j, i]!r}")
+        return a
+
+    def _check_pressure(self, p):
+        p = self._check_field("pressure_pa", p)
+        if p.min() <= 0:
+            j, i = np.unravel_index(int(np.argmin(p)), p.shape)
+            raise InvalidInputError(
+                f"pressure_pa must be ABSOLUTE and > 0 Pa: cell (j={j}, i={i}) holds {p[j, i]!r}")
+        return p
+
+    def _check_solid_fraction(self, name, rho):
+        rho = self._check_field(name, rho)
+        lo, hi = rho.min(), rho.max()
+        if lo < 0:
+            j, i = np.unravel_index(int(np.argmin(rho)), rho.shape)
+            raise InvalidInputError(f"{name} must be >= 0: cell (j={j}, i={i}) holds {lo!r}")
+        if hi > self.solver_params.max_solid_fraction_2d:
+            j, i = np.unravel_index(int(np.argmax(rho)), rho.shape)
+            raise InvalidInputError(
+                f"{name} = {hi!r} in cell (j={j}, i={i}) exceeds max_solid_fraction_2d="
+                f"{self.solver_params.max_solid_fraction_2d} (discs overlap too deeply, or the deposit is wrong)")
+        return rho
+
+    def _check_velocity(self, name, u):
+        return self._check_field(name, u)
+
+    # ------------------------------------------------------------------ discretisation
+    def _coefficients(self, rho2d):
+        """Porosity and permeability [m^2] per cell (full grid) from the 2D solid fraction."""
+        rho3 = (2.0 / 3.0) * (rho2d / self._frac)    # solid fraction of the bed part of the cell
+        phi = 1.0 - rho3
+        kappa = carman_kozeny(rho3, self.params.bead_radius_m, self.params.rho_min_3d)
+        return phi, kappa
+
+    def _diffusion(self, kappa):
+        """CSR data of K, the vector g of boundary terms, and per-cut-face transmissibilities."""
+        geo = self.geometry
+        mu = self.params.viscosity_pa_s
+        k = kappa.ravel()[geo.cell_of_unknown]
+        ka, kb = k[geo.faces_a], k[geo.faces_b]
+        # Kirchhoff flux kappa/(2 mu) (Q_b - Q_a) per unit depth: face length h / distance h = 1;
+        # harmonic mean of kappa for fluxes in series.
+        T = ka * kb / ((ka + kb) * mu)
+        diag = np.bincount(geo.faces_a, T, self._m) + np.bincount(geo.faces_b, T, self._m)
+        g = np.zeros(self._m)
+        cut_T = []
+        for cf, p_b in self._cuts:
+            Tb = k[cf.unknown] / (2.0 * mu * cf.theta)
+            diag += np.bincount(cf.unknown, Tb, self._m)
+            g += np.bincount(cf.unknown, Tb * p_b * p_b, self._m)
+            cut_T.append(Tb)
+        data = np.empty(self._indices.size)
+        data[self._slot_diag] = diag
+        data[self._slot_ab] = -T
+        data[self._slot_ba] = -T
+        return data, g, cut_T
+
+    def _matrix(self, data):
+        return sp.csr_matrix((data, self._indices, self._indptr), shape=(self._m, self._m))
+
+    def _advection(self, phi, ux, uy):
+        """Upwind advection of phi P by the solid velocity, as an operator on the unknowns.
+
+        Returns (data, c, cut): CSR data of C in the shared pattern and the constant vector c
+        such that the net advective outflow [Pa m^2/s per unit depth] of the active cells is
+        C @ P + c, and for each Dirichlet cut list the per-face (coefficient of P_A, constant)
+        of the outflow through the cut face. The face velocity is the mean of the two cells'
+        velocities; faces on a closed circle carry nothing (no penetration).
+        """
+        geo = self.geometry
+        h = self.grid.h_m
+        uxf, uyf, phif = ux.ravel(), uy.ravel(), phi.ravel()
+        ca, cb, nx = self._face_cells_a, self._face_cells_b, self._n_xfaces
+        un = np.empty(ca.size)
+        un[:nx] = uxf[ca[:nx]] + uxf[cb[:nx]]
+        un[nx:] = uyf[ca[nx:]] + uyf[cb[nx:]]
+        un *= 0.5 * h
+        fwd = np.maximum(un, 0.0) * phif[ca]       # carried from a to b
+        bwd = np.maximum(-un, 0.0) * phif[cb]      # carried from b to a
+        diag = np.bincount(geo.faces_a, fwd, self._m) + np.bincount(geo.faces_b, bwd, self._m)
+        c = np.zeros(self._m)
+        cut = []
+        for cf, p_b in self._cuts:
+            uo = np.where(cf.axis == 0, uxf[cf.cell] + uxf[cf.other], uyf[cf.cell] + uyf[cf.other])
+            uo = uo * (0.5 * h) * cf.sign                        # outward from the active cell
+            coef = np.maximum(uo, 0.0) * phif[cf.cell]
+            const = np.minimum(uo, 0.0) * phif[cf.other] * p_b
+            diag += np.bincount(cf.unknown, coef, self._m)
+            c += np.bincount(cf.unknown, const, self._m)
+            cut.append((coef, const))
+        data = np.empty(self._indices.size)
+        data[self._slot_diag] = diag
+        data[self._slot_ab] = -bwd
+        data[self._slot_ba] = -fwd
+        return data, c, cut
+
+    def _full(self, P_act):
+        """Full-grid pressure: active values, boundary pressure in inactive cells."""
+        geo = self.geometry
+        P = np.empty(self.grid.n * self.grid.n)
+        P[geo.cell_of_unknown] = P_act
+        p_in = self.params.p_inlet_pa
+        p_out = self.params.p_atm_pa
+        if self.solver_params.inlet == "closed":
+            p_in = float(np.mean(P_act[geo.inlet_faces.unknown])) if geo.inlet_faces.unknown.size else p_out
+        if self.solver_params.rim == "closed":
+            p_out = float(np.mean(P_act[geo.rim_faces.unknown])) if geo.rim_faces.unknown.size else p_in
+        P = P.reshape(self.grid.shape)
+        P[geo.inlet] = p_in
+        P[geo.outside] = p_out
+        return P
+
+    def _fluxes(self, Pfull, phi, kappa, ux, uy, cut_T=None, cut_adv=None) -> GasFlux:
+        geo = self.geometry
+        if cut_T is None:
+            cut_T = self._diffusion(kappa)[2]
+        if cut_adv is None and (np.any(ux) or np.any(uy)):
+            cut_adv = self._advection(phi, ux, uy)[2]
+        Pf = Pfull.ravel()
+        out = {"inlet": 0.0, "rim": 0.0}
+        for k, ((cf, p_b), Tb) in enumerate(zip(self._cuts, cut_T)):
+            name = "inlet" if cf is geo.inlet_faces else "rim"
+            Pa = Pf[cf.cell]
+            total = float(np.sum(Tb * (Pa * Pa - p_b * p_b)))          # Darcy outflow
+            if cut_adv is not None:
+                coef, const = cut_adv[k]
+                total += float(np.sum(coef * Pa + const))               # carried by the solid
+            out[name] += total
+        scale = self.params.gap_m / self.params.p_atm_pa         # Pa m^2/s per depth -> m^3/s at P_atm
+        rho_air = self.params.air_density_atm_kg_m3
+        inlet = -out["inlet"] * scale
+        rim = out["rim"] * scale
+        return GasFlux(inlet_m3_s=inlet, rim_m3_s=rim, inlet_kg_s=inlet * rho_air, rim_kg_s=rim * rho_air)
+
+    # ------------------------------------------------------------------ linear algebra
+    def _linear_solve(self, J, b, stats, to_pa):
+        """Solve J x = b (x a correction of Q = P^2); ``to_pa`` converts x to Pa (1/(2P)).
+
+        Returns (x, iterations, tiny): ``tiny`` when the first CG iterate already changes the
+        pressure by less than tol_pa/4 (the caller then takes the Newton iteration as converged).
+        """
+        sp_ = self.solver_params
+        diag = J.diagonal()
+        if not self._rebuild_next and self._ml is not None:
+            change = float(np.mean(np.abs(diag - self._ml_diag) / self._ml_diag))
+            if change > sp_.amg_rebuild_diagonal_change:
+                self._rebuild_next = True
+        for attempt in (0, 1):
+            if self._rebuild_next or self._ml is None:
+                ts = time.perf_counter()
+                self._ml = _build_hierarchy(J)
+                self._ml_diag = diag.copy()
+                self._builds += 1
+                self._rebuild_next = False
+                stats.hierarchy_rebuilt = True
+                stats.setup_time_s += time.perf_counter() - ts
+                fresh = True
+            else:
+                # Reuse: the finest level smooths with the CURRENT matrix; the coarse levels keep
+                # the Galerkin products of the matrix the hierarchy was built from.
+                self._ml.levels[0].A = J
+                fresh = False
+            x, its, ok, rel, tiny = _pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
+                                         to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
+            if ok and np.all(np.isfinite(x)):
+                if its > sp_.amg_rebuild_iterations:
+                    self._rebuild_next = True
+                return x, its, tiny
+            if fresh or attempt == 1:
+                raise NumericalError(
+                    f"pressure solver: CG+AMG did not reach rtol={sp_.linear_rtol} in "
+                    f"{sp_.max_linear_iterations} iterations (relative residual {rel:.3g}) with a fresh AMG hierarchy")
+            self._rebuild_next = True
+        raise AssertionError("unreachable")
+
+    # ------------------------------------------------------------------ Newton
+    def _newton(self, P_start_full, rho_new, rho_old, ux, uy, dt, kind, t0, guess=None):
+        sp_ = self.solver_params
+        prm = self.params
+        geo = self.geometry
+        act = geo.cell_of_unknown
+        h2 = self.grid.cell_area_m2
+        stats = SolveStats(kind=kind)
+        phi_new, kappa = self._coefficients(rho_new)
+        phi_old, _ = self._coefficients(rho_old)
+        data_K, g, cut_T = self._diffusion(kappa)
+        K = self._matrix(data_K)
+        P_old_act = P_start_full.ravel()[act]
+        moving = bool(np.any(ux) or np.any(uy))
+        if dt is None:
+            mcoef = np.zeros(self._m)
+            store_old = np.zeros(self._m)
+        else:
+            mcoef = h2 * phi_new.ravel()[act] / dt
+            store_old = h2 * phi_old.ravel()[act] * P_old_act / dt
+        if moving:
+            data_C, c_adv, cut_adv = self._advection(phi_new, ux, uy)
+            C = self._matrix(data_C)
+            adv_diag = data_C[self._slot_diag]
+        else:
+            cut_adv = None
+        P = P_old_act.copy() if guess is None else guess.copy()
+        Q = P * P
+        scale = (_norm(g) + _norm(store_old) + _norm(mcoef * P)) or 1.0
+
+        def residual(Qv, Pv):
+            R = K @ Qv - g
+            if dt is not None:
+                R += mcoef * Pv - store_old
+            if moving:
+                R += C @ Pv + c_adv
+            return R
+
+        converged = False
+        for it in range(1, sp_.max_newton_iterations + 1):
+            R = residual(Q, P)
+            jd = mcoef / (2.0 * P)
+            if moving:
+                jd = jd + adv_diag / (2.0 * P)
+            data = data_K.copy()
+            data[self._slot_diag] += jd
+            J = self._matrix(data)
+            dQ, its, tiny = self._linear_solve(J, -R, stats, 0.5 / P)
+            stats.linear_iterations.append(its)
+            Qn = Q + dQ
+            lam = 1.0
+            while np.any(Qn <= 0.0):          # keep the pressure positive (damped Newton)
+                lam *= 0.5
+                if lam < 1e-3:
+                    raise NumericalError(
+                        f"pressure solver ({kind}): Newton update drives the pressure non-positive "
+                        f"(min Q {float(np.min(Q + dQ)):.3g} Pa^2) even damped 1000x")
+                Qn = Q + lam * dQ
+            Pn = np.sqrt(Qn)
+            upd = float(np.max(np.abs(Pn - P)))
+            if not math.isfinite(upd):
+                raise NumericalError(f"pressure solver ({kind}): the pressure became non-finite at Newton iteration {it}")
+            Q, P = Qn, Pn
+            stats.newton_iterations = it
+            stats.max_update_pa = upd
+            if (upd <= sp_.tol_pa or tiny) and lam == 1.0:
+                converged = True
+                break
+        if not converged:
+            raise NumericalError(
+                f"pressure solver ({kind}): Newton did not converge in {sp_.max_newton_iterations} iterations: "
+                f"last pressure update {stats.max_update_pa:.3g} Pa > tol_pa={sp_.tol_pa} "
+                f"(dt_s={dt}, pressure range {float(P.min()):.6g}..{float(P.max()):.6g} Pa)")
+        R = residual(Q, P)
+        stats.residual = _norm(R) / scale
+        Pfull = self._full(P)
+        stats.flux = self._fluxes(Pfull, phi_new, kappa, ux, uy, cut_T, cut_adv)
+        if dt is not None:
+            stor = float(np.sum(phi_new.ravel()[act] * P - phi_old.ravel()[act] * P_old_act)) * h2 / dt
+            stats.gas_storage_rate_m3_s = stor * prm.gap_m / prm.p_atm_pa
+        net = stats.flux.inlet_m3_s - stats.flux.rim_m3_s
+        big = max(abs(stats.gas_storage_rate_m3_s), abs(stats.flux.inlet_m3_s), abs(stats.flux.rim_m3_s))
+        stats.mass_imbalance = (stats.gas_storage_rate_m3_s - net) / big if big > 0 else 0.0
+        stats.hierarchy_builds = self._builds
+        stats.solve_time_s = time.perf_counter() - t0
+        self.stats = stats
+        return Pfull
+
+
+# ---------------------------------------------------------------------- AMG and CG helpers
+# Why our own CG and V-cycle rather than pyamg.krylov.cg / ml.aspreconditioner: those call
+# BLAS (dot, norms, the dense coarse pseudo-inverse) on every iteration, and a multithreaded
+# OpenBLAS on a busy 2-core machine (DEM ranks beside it) made one solve 10x slower. Here the
+# reductions are numpy einsum loops (no BLAS threads) and the V-cycle calls the hierarchy's
+# own smoothers, restriction, prolongation and coarse solver directly.
+
+def _dot(a, b):
+    return float(np.einsum("i,i->", a, b))
+
+
+def _norm(a):
+    return math.sqrt(_dot(a, a))
+
+
+def _build_hierarchy(A):
+    """Smoothed-aggregation hierarchy for the SPD matrix A.
+
+    ``weighting='local'`` bounds the spectral radius of D^-1 A locally instead of estimating
+    it with Arnoldi (dense BLAS); a coarse level of at most 100 unknowns keeps the dense
+    coarse solve trivial; one symmetric Gauss-Seidel sweep before and after keeps the
+    V-cycle symmetric (a valid CG preconditioner).
+    """
+    smoother = ("gauss_seidel", {"sweep": "symmetric"})
+    ml = pyamg.smoothed_aggregation_solver(
+        A, symmetry="symmetric", max_coarse=100,
+        smooth=("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"}),
+        presmoother=smoother, postsmoother=smoother, improve_candidates=None)
+    # Coarse operators come out as BSR with 1x1 blocks; CSR relaxes and multiplies twice as fast.
+    for level in ml.levels:
+        level.A = level.A.tocsr()
+        if hasattr(level, "P"):
+            level.P = level.P.tocsr()
+            level.R = level.R.tocsr()
+    pyamg.relaxation.smoothing.change_smoothers(ml, smoother, smoother)
+    return ml
+
+
+def _vcycle(ml, lvl, x, b):
+    """One V-cycle on level ``lvl`` of the pyamg hierarchy ``ml``, in place on x."""
+    level = ml.levels[lvl]
+    A = level.A
+    level.presmoother(A, x, b)
+    r = b - A @ x
+    cb = level.R @ r
+    if lvl == len(ml.levels) - 2:
+        cx = ml.coarse_solver(ml.levels[-1].A, cb)
+    else:
+        cx = np.zeros_like(cb)
+        _vcycle(ml, lvl + 1, cx, cb)
+    x += level.P @ cx
+    level.postsmoother(A, x, b)
+
+
+def _pcg(A, b, ml, rtol, maxiter, to_pa, step_tol_pa, first_tol_pa):
+    """CG on A x = b preconditioned by one symmetric V-cycle of ``ml``; x0 = 0.
+
+    Stops when ||b - A x|| <= rtol ||b||, or when a CG step changes x by less than
+    ``step_tol_pa`` everywhere (in Pa, through ``to_pa``): the remaining error is then a small
+    multiple of that (the V-cycle contracts the error ~5-10x per iteration). If already the
+    FIRST iterate is below ``first_tol_pa`` everywhere, returns at once with ``tiny=True``.
+
+    Returns (x, iterations, converged, final relative residual, tiny).
+    """
+    x = np.zeros_like(b)
+    bnorm = math.sqrt(_dot(b, b))
+    if bnorm == 0.0:
+        return x, 0, True, 0.0, True
+    r = b.copy()
+    z = np.zeros_like(b)
+    _vcycle(ml, 0, z, r)
+    p = z.copy()
+    rz = _dot(r, z)
+    rel = 1.0
+    for k in range(1, maxiter + 1):
+        Ap = A @ p
+        pAp = _dot(p, Ap)
+        if not (pAp > 0.0):
+            return x, k, False, rel, False
+        alpha = rz / pAp
+        x += alpha * p
+        r -= alpha * Ap
+        rel = math.sqrt(_dot(r, r)) / bnorm
+        inc = abs(alpha) * float(np.max(np.abs(p) * to_pa))
+        if k == 1 and inc <= first_tol_pa:
+            return x, k, True, rel, True
+        if rel <= rtol or inc <= step_tol_pa:
+            return x, k, True, rel, False
+        z = np.zeros_like(b)
+        _vcycle(ml, 0, z, r)
+        rz_new = _dot(r, z)
+        p *= rz_new / rz
+        p += z
+        rz = rz_new
+    return x, maxiter, False, rel, False
