@@ -31,16 +31,17 @@ import numpy as np
 from coupling.config import to_table
 from coupling.errors import NumericalError, UserError
 from coupling.prepare import kernels, output
-from coupling.prepare.params import CellParams, PackingParams, grain_sizes
-from coupling.prepare.rain import FILL_FRACTION_ESTIMATE, rain, rain_numerics
+from coupling.prepare.params import CellParams, GrainSizes, PackingParams, grain_sizes
+from coupling.prepare.geometric import geometric_deposition
+from coupling.prepare.rain import FILL_FRACTION_ESTIMATE, Pile, RainNumerics, rain, rain_numerics
 from coupling.prepare.runner import INPUTS_DIR
 
 #: Bump when the algorithm changes in a way that changes packings for the same parameters.
 ALGORITHM_VERSION = 1
 
-#: Lowest bulk 2D fraction the DEM rain has given (measured, docs/preparation.md): used to
+#: Lowest bulk 2D fraction each method has given (measured, docs/preparation.md): used to
 #: refuse, before anything runs, a target the raw packing cannot reach.
-RAW_FRACTION_FLOOR = 0.84
+RAW_FRACTION_FLOOR = {"rain": 0.84, "geometric": 0.80}
 
 #: Largest number of grains a prepare accepts (memory and time guard).
 MAX_GRAINS = 2_000_000
@@ -85,7 +86,7 @@ def expected_cut_fraction(cell: CellParams, packing: PackingParams) -> float:
     """
     sizes = grain_sizes(cell, packing)
     band = 0.5 * sizes.d_mean_m * 2.0 * math.pi * (cell.r_out_m + cell.r_in_m)
-    return RAW_FRACTION_FLOOR * max(0.0, 1.0 - band / cell.annulus_area_m2)
+    return RAW_FRACTION_FLOOR[packing.method] * max(0.0, 1.0 - band / cell.annulus_area_m2)
 
 
 def check_feasible(cell: CellParams, packing: PackingParams) -> None:
@@ -95,8 +96,6 @@ def check_feasible(cell: CellParams, packing: PackingParams) -> None:
         raise UserError(
             f"[cell] is too small for one grain: the annulus width r_out_m - r_in_m = "
             f"{cell.r_out_m - cell.r_in_m:.4g} m is below the largest grain diameter d_max = {sizes.d_max_m:.4g} m")
-    if packing.method == "geometric":
-        raise UserError("[packing] method = \"geometric\" is not available yet; use method = \"rain\"")
     num = rain_numerics(cell, packing, sizes)
     if num.n_grains > MAX_GRAINS:
         raise UserError(f"[packing] the pile would need {num.n_grains} grains (limit {MAX_GRAINS}); "
@@ -107,6 +106,27 @@ def check_feasible(cell: CellParams, packing: PackingParams) -> None:
             raise UserError(
                 f"[packing] target_fraction_2d = {packing.target_fraction_2d} is above what the raw packing "
                 f"reaches in this cell (about {reach:.3f} after the cut); the shrink can only lower it")
+
+
+def deposit_geometric(cell: CellParams, packing: PackingParams, sizes: GrainSizes,
+                      num: RainNumerics) -> Pile:
+    """The paper's stacking rule (coupling.prepare.geometric) into the same box as the rain.
+
+    Discs are drawn as for the rain (same seed, same flat distribution) and dropped until the
+    pile covers the planned height everywhere.
+    """
+    rng = np.random.default_rng(packing.seed)
+    # the geometric pile is looser (about 0.81) than the DEM one: draw enough discs
+    n_max = int(math.ceil(num.n_grains * FILL_FRACTION_ESTIMATE / 0.75))
+    d = kernels.draw_diameters(n_max, sizes.d_min_m, sizes.d_max_m, rng)
+    t0 = time.perf_counter()
+    x, y, n = geometric_deposition(d, num.width_m, rng, fill_height_m=num.fill_height_m)
+    wall = time.perf_counter() - t0
+    if n == n_max:
+        raise NumericalError(f"the geometric pile used all {n_max} discs drawn without reaching "
+                             f"{num.fill_height_m:.4g} m")
+    return Pile(x_m=x, y_m=y, r_m=0.5 * d[:n], width_m=num.width_m, steps=0, ke_mean_j=0.0,
+                wall_time_s=wall, numerics=num)
 
 
 def _geometry_from_pile(cell: CellParams, x: np.ndarray, y: np.ndarray, r: np.ndarray):
@@ -199,21 +219,48 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-", dir=folder.parent))
     try:
         t0 = time.perf_counter()
-        work = tmp / "rain"
+        work = tmp / "work"
         work.mkdir()
         num = rain_numerics(cell, packing, sizes)
-        say(f"prepare: raining {num.n_grains} grains (d {sizes.d_min_m:.3g}-{sizes.d_max_m:.3g} m) into a "
-            f"{num.width_m:.3g} m wide periodic box, kn {num.kn_n_m:.4g} N/m, dt {num.dt_s:.3g} s, "
-            f"{nprocs} rank(s), engine {engine}")
-        pile = rain(cell, packing, sizes, work, nprocs=nprocs, engine=engine)
-        num = pile.numerics
-        say(f"prepare: pile at rest after {pile.steps} steps ({pile.steps * num.dt_s:.3g} s), "
-            f"DEM wall time {pile.wall_time_s:.1f} s")
+        dem: dict[str, Any] | None = None
+        if packing.method == "rain":
+            say(f"prepare: raining {num.n_grains} grains (d {sizes.d_min_m:.3g}-{sizes.d_max_m:.3g} m) into a "
+                f"{num.width_m:.3g} m wide periodic box, kn {num.kn_n_m:.4g} N/m, dt {num.dt_s:.3g} s, "
+                f"{nprocs} rank(s), engine {engine}")
+            pile = rain(cell, packing, sizes, work, nprocs=nprocs, engine=engine)
+            num = pile.numerics
+            say(f"prepare: pile at rest after {pile.steps} steps ({pile.steps * num.dt_s:.3g} s), "
+                f"DEM wall time {pile.wall_time_s:.1f} s")
+            dem = {
+                "kn_n_m": num.kn_n_m,
+                "gamman_per_s": num.gamman_per_s,
+                "restitution_mean_pair": packing.restitution,
+                "dt_s": num.dt_s,
+                "fall_steps": num.min_steps,
+                "steps": pile.steps,
+                "physical_time_s": pile.steps * num.dt_s,
+                "ke_mean_final_j": pile.ke_mean_j,
+                "ke_mean_threshold_j": num.ke_mean_max_j,
+                "settle_gamma_n_s_m": num.settle_gamma_n_s_m,
+                "nprocs": nprocs,
+                "engine": engine,
+                "dem_wall_time_s": pile.wall_time_s,
+            }
+            shutil.move(str(work / "log.liggghts"), str(tmp / "log.liggghts"))
+        else:
+            say(f"prepare: dropping up to {num.n_grains} grains one by one (geometric rule, paper IV.B) "
+                f"into a {num.width_m:.3g} m wide periodic box")
+            pile = deposit_geometric(cell, packing, sizes, num)
+            say(f"prepare: {pile.x_m.size} grains stacked in {pile.wall_time_s:.1f} s")
+        shutil.rmtree(work)
         lowest_top = check_pile_covers_cell(cell, pile.width_m, pile.x_m, pile.y_m, pile.r_m, sizes.d_max_m)
 
         # Settled pile: overlaps (the soft contacts) and the fraction profile versus height.
         ov, dsmall = kernels.overlaps(pile.x_m, pile.y_m, pile.r_m, period_x_m=pile.width_m)
         rel = ov / dsmall if ov.size else np.zeros(1)
+        # contacts: pairs closer than touching + 1e-9 of the smaller diameter (the geometric
+        # rule makes exact contacts, equal to rounding)
+        n_contacts = kernels.overlaps(pile.x_m, pile.y_m, pile.r_m * (1.0 + 1e-9), period_x_m=pile.width_m)[0].size
         bin_h = 4.0 * sizes.d_max_m
         edges = np.arange(0.0, lowest_top + 1e-12, bin_h)
         profile = kernels.fraction_profile(pile.y_m, pile.r_m, pile.width_m, edges)
@@ -239,8 +286,6 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
         output.write_packing_files(tmp, x, y, r, cell.density_2d, half, 0.5 * cell.gap_m)
         np.savez_compressed(tmp / output.RAW_PILE_FILE, x_m=pile.x_m, y_m=pile.y_m, r_m=pile.r_m,
                             width_m=pile.width_m)
-        shutil.move(str(work / "log.liggghts"), str(tmp / "log.liggghts"))
-        shutil.rmtree(work)
         summary: dict[str, Any] = {
             "n_grains": int(x.size),
             "packing_fraction_2d": phi,
@@ -268,32 +313,24 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
             "density_2d_definition": "(2/3) rho_glass gap: LIGGGHTS 2D mass = pi r^2 density",
             "params_hash": want,
             "params": {"cell": to_table(cell), "packing": to_table(packing)},
-            "rain": {
-                "n_grains_rained": int(pile.x_m.size),
+            "pile": {
+                "n_grains": int(pile.x_m.size),
                 "box_width_m": pile.width_m,
                 "lateral_boundary": "periodic",
-                "kn_n_m": num.kn_n_m,
-                "gamman_per_s": num.gamman_per_s,
-                "dt_s": num.dt_s,
-                "fall_steps": num.min_steps,
-                "steps": pile.steps,
-                "physical_time_s": pile.steps * num.dt_s,
-                "ke_mean_final_j": pile.ke_mean_j,
-                "ke_mean_threshold_j": num.ke_mean_max_j,
-                "settle_gamma_n_s_m": num.settle_gamma_n_s_m,
-                "nprocs": nprocs,
-                "engine": engine,
-                "dem_wall_time_s": pile.wall_time_s,
+                "floor": "flat, frictionless, at y = 0 (the bottom edge of the square cut out)",
                 "overlap_max_over_smaller_d": float(rel.max()),
                 "overlap_mean_over_smaller_d": float(rel.mean()),
                 "overlap_p999_over_smaller_d": float(np.quantile(rel, 0.999)),
-                "contacts_per_grain": float(2.0 * ov.size / pile.x_m.size),
+                "contacts_per_grain": float(2.0 * n_contacts / pile.x_m.size),
                 "bulk_fraction_2d": bulk,
                 "profile_bin_m": bin_h,
                 "profile_y_mid_m": list(map(float, 0.5 * (edges[1:] + edges[:-1]))),
                 "profile_fraction_2d": list(map(float, profile)),
+                "wall_time_s": pile.wall_time_s,
             },
         }
+        if dem is not None:
+            summary["dem"] = dem
         output.write_picture(tmp, x, y, r, cell.r_in_m, cell.r_out_m,
                              0.5 * (edges[1:] + edges[:-1]), profile,
                              f"{x.size} grains, 2D fraction {phi:.4f}, seed {packing.seed}, filled along -y")

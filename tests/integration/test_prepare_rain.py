@@ -38,11 +38,11 @@ def test_settled_pile_overlaps_small_and_at_rest(prepared):
     ov, dsm = kernels.overlaps(x, y, r, period_x_m=w)
     assert ov.size > 1.5 * x.size             # a jammed pile: about 2 contacts per grain or more
     assert (ov / dsm).max() < OVERLAP_BOUND
-    rain = res.summary["rain"]
-    assert rain["overlap_max_over_smaller_d"] == pytest.approx((ov / dsm).max())
-    assert rain["ke_mean_final_j"] < rain["ke_mean_threshold_j"]
+    pile, dem = res.summary["pile"], res.summary["dem"]
+    assert pile["overlap_max_over_smaller_d"] == pytest.approx((ov / dsm).max())
+    assert dem["ke_mean_final_j"] < dem["ke_mean_threshold_j"]
     # bulk fraction of a frictionless polydisperse 2D pile
-    assert 0.82 < rain["bulk_fraction_2d"] < 0.87
+    assert 0.82 < pile["bulk_fraction_2d"] < 0.87
     # grains stay in the periodic box, above the floor (overlap with it below the bound)
     assert np.all((x >= 0) & (x < w)) and np.all(y - r > -OVERLAP_BOUND * 2 * r)
 
@@ -163,6 +163,6 @@ def test_cli_prepare_quick_case(tmp_path, capsys):
 @pytest.mark.mpi
 def test_two_ranks_executable(tmp_path):
     res = prepare_packing(CELL, PACKING, tmp_path / "pk", nprocs=2, log=None)
-    assert res.summary["rain"]["nprocs"] == 2
+    assert res.summary["dem"]["nprocs"] == 2
     assert abs(res.summary["packing_fraction_2d"] - 0.75) < 1e-3
-    assert res.summary["rain"]["overlap_max_over_smaller_d"] < OVERLAP_BOUND
+    assert res.summary["pile"]["overlap_max_over_smaller_d"] < OVERLAP_BOUND
