@@ -73,7 +73,7 @@ static double parse_number(Error *error, Fix *fix, const char *key, const char *
 
 FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   Fix(lmp, narg, arg),
-  gamma_(-1.0), lambda_(-1.0), gap_(-1.0), gravity_(9.81),
+  gamma_(-1.0), lambda_(-1.0), gap_(-1.0), gravity_(9.81), every_(1),
   id_stress_(NULL), own_stress_(0), stress_(NULL), peratom_(NULL),
   totals_reduced_(0)
 {
@@ -85,9 +85,9 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   while (iarg < narg) {
     const char *key = arg[iarg];
     if (strcmp(key, "gamma") && strcmp(key, "lambda") && strcmp(key, "gap") &&
-        strcmp(key, "gravity") && strcmp(key, "stress")) {
+        strcmp(key, "gravity") && strcmp(key, "stress") && strcmp(key, "every")) {
       snprintf(msg, sizeof(msg),
-               "unknown keyword '%s' (expected gamma, lambda, gap, gravity or stress)", key);
+               "unknown keyword '%s' (expected gamma, lambda, gap, gravity, stress or every)", key);
       error->fix_error(FLERR, this, msg);
     }
     if (iarg + 1 >= narg) {
@@ -95,7 +95,15 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
       error->fix_error(FLERR, this, msg);
     }
     const char *value = arg[iarg + 1];
-    if (strcmp(key, "stress") == 0) {
+    if (strcmp(key, "every") == 0) {
+      char *end = NULL;
+      long n = strtol(value, &end, 10);
+      if (end == value || *end != '\0' || n < 1 || n > 1000000) {
+        snprintf(msg, sizeof(msg), "'every' must be an integer >= 1, got '%s'", value);
+        error->fix_error(FLERR, this, msg);
+      }
+      every_ = (int) n;
+    } else if (strcmp(key, "stress") == 0) {
       delete [] id_stress_;
       id_stress_ = new char[strlen(value) + 1];
       strcpy(id_stress_, value);
@@ -212,7 +220,10 @@ void FixPlateFriction::init()
 
 void FixPlateFriction::request_virial_on(bigint step)
 {
-  // pair styles tally the per-atom virial only on steps a compute asked for
+  // Pair styles tally the per-atom virial only on steps a compute asked for. This
+  // tally is the main cost of the fix, hence keyword every: ask for the next step
+  // on which the stress is refreshed.
+  if (step % every_) step += every_ - step % every_;
   stress_->addstep(step);
 }
 
@@ -220,7 +231,7 @@ void FixPlateFriction::request_virial_on(bigint step)
 
 void FixPlateFriction::setup(int /*vflag*/)
 {
-  apply(0.5 * update->dt);
+  apply(0.5 * update->dt, 1);
   request_virial_on(update->ntimestep + 1);
 }
 
@@ -228,16 +239,19 @@ void FixPlateFriction::setup(int /*vflag*/)
 
 void FixPlateFriction::post_force(int /*vflag*/)
 {
-  apply(update->dt);
+  apply(update->dt, update->ntimestep % every_ == 0);
   request_virial_on(update->ntimestep + 1);
 }
 
 /* ---------------------------------------------------------------------- */
 
-void FixPlateFriction::apply(double dt_kick)
+void FixPlateFriction::apply(double dt_kick, int fresh_stress)
 {
-  if (stress_->invoked_peratom != update->ntimestep) stress_->compute_peratom();
-  double **s = stress_->array_atom;
+  double **s = NULL;
+  if (fresh_stress) {
+    if (stress_->invoked_peratom != update->ntimestep) stress_->compute_peratom();
+    s = stress_->array_atom;
+  }
 
   double **v = atom->v;
   double **f = atom->f;
@@ -259,9 +273,16 @@ void FixPlateFriction::apply(double dt_kick)
     const double r = radius[i];
     const double m = rmass[i];
 
-    // eq. (5)-(6): stress x volume of the contacts; only compression loads the plates
-    double svol = -0.5 * (s[i][0] + s[i][1]);
-    if (svol < 0.0) svol = 0.0;
+    // eq. (5)-(6): stress x volume of the contacts; only compression loads the plates.
+    // Between refreshes (keyword every) the last value, kept in the per-atom output
+    // that migrates with the atom, is used.
+    double svol;
+    if (s) {
+      svol = -0.5 * (s[i][0] + s[i][1]);
+      if (svol < 0.0) svol = 0.0;
+    } else {
+      svol = out[COL_PPAR] * (M_PI * r * r * gap_);
+    }
     const double bound = gamma_ * (lambda_ * svol / gap_ + m * gravity_);   // eq. (1)
 
     // force that brings the grain to rest at the next half step

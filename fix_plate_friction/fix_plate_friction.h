@@ -44,6 +44,7 @@ class FixPlateFriction : public Fix {
   double lambda_;       // Janssen ratio normal/in-plane stress [-]
   double gap_;          // plate gap d [length]
   double gravity_;      // gravity normal to the plates [length/time^2]
+  int every_;           // refresh the stress every this many steps
 
   char *id_stress_;     // compute stress/atom used for P_par
   int own_stress_;      // 1 if this fix created that compute
@@ -54,7 +55,7 @@ class FixPlateFriction : public Fix {
   double totals_all_[4];
   int totals_reduced_;
 
-  void apply(double dt_kick);
+  void apply(double dt_kick, int fresh_stress);
   void request_virial_on(bigint step);
 };
 

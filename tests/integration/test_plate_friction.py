@@ -83,7 +83,8 @@ def test_sliding_grain_decelerates_at_gamma_g_and_stops_where_theory_says(tmp_pa
         assert abs(lmp.x[0, 1]) == 0.0
 
 
-def test_janssen_screening_along_a_loaded_chain(tmp_path):
+@pytest.mark.parametrize("every", [1, 4])
+def test_janssen_screening_along_a_loaded_chain(tmp_path, every):
     """A line of grains pushed at one end against a fixed grain: with the friction fully
     mobilised, eq. (1) with the stress of eq. (6) makes the contact force decay as
     exp(-x/L). Continuum: L = 2 d / (gamma lambda) (P_par = sigma_xx/2 in a line);
@@ -100,7 +101,7 @@ def test_janssen_screening_along_a_loaded_chain(tmp_path):
             variable push equal ramp(0.0,{F0})
             fix push head addforce v_push 0.0 0.0
             unfix fric
-            fix fric mobile plate_friction gamma {GAMMA} lambda {lam} gap {GAP_M} gravity 0.0
+            fix fric mobile plate_friction gamma {GAMMA} lambda {lam} gap {GAP_M} gravity 0.0 every {every}
             unfix integ
             fix integ mobile nve/sphere
             unfix e2d
@@ -130,6 +131,7 @@ def test_janssen_screening_along_a_loaded_chain(tmp_path):
     ("gamma 0.25 lambda 1 gap 0", "'gap' must be > 0"),
     ("gamma abc lambda 1 gap 0.001", "value of 'gamma' must be a number"),
     ("gamma 0.25 lambda 1 gap", "keyword 'gap' needs a value"),
+    ("gamma 0.25 lambda 1 gap 0.001 every 0", "'every' must be an integer >= 1"),
 ])
 def test_bad_arguments_give_a_liggghts_error_naming_them(tmp_path, args, message):
     script = tmp_path / "bad.in"
