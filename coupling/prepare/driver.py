@@ -248,8 +248,8 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
             }
             shutil.move(str(work / "log.liggghts"), str(tmp / "log.liggghts"))
         else:
-            say(f"prepare: dropping up to {num.n_grains} grains one by one (geometric rule, paper IV.B) "
-                f"into a {num.width_m:.3g} m wide periodic box")
+            say(f"prepare: dropping grains one by one (geometric rule, paper IV.B) into a "
+                f"{num.width_m:.3g} m wide periodic box until the pile is {num.fill_height_m:.3g} m high")
             pile = deposit_geometric(cell, packing, sizes, num)
             say(f"prepare: {pile.x_m.size} grains stacked in {pile.wall_time_s:.1f} s")
         shutil.rmtree(work)

@@ -1,0 +1,41 @@
+"""The preparation driver end to end with the geometric rule (no LIGGGHTS involved)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from coupling.errors import UserError
+from coupling.prepare import kernels
+from coupling.prepare.driver import prepare_packing
+from coupling.prepare.params import CellParams, PackingParams
+
+CELL = CellParams(r_in_m=3e-3, r_out_m=0.02, gap_m=1e-3)
+
+
+def test_geometric_packing_folder(tmp_path):
+    pk = PackingParams(method="geometric", seed=5, target_fraction_2d=0.72)
+    res = prepare_packing(CELL, pk, tmp_path / "pk", log=None)
+    s = res.summary
+    rho = np.hypot(res.x_m, res.y_m)
+    assert np.all(rho - res.r_m >= CELL.r_in_m) and np.all(rho + res.r_m <= CELL.r_out_m)
+    assert abs(s["packing_fraction_2d"] - 0.72) < 1e-3
+    assert s["method"] == "geometric" and "dem" not in s
+    assert s["pile"]["overlap_max_over_smaller_d"] < 1e-12        # hard discs
+    assert 3.7 < s["pile"]["contacts_per_grain"] <= 4.0            # isostatic
+    assert 0.78 < s["pile"]["bulk_fraction_2d"] < 0.84
+    assert kernels.overlaps(res.x_m, res.y_m, res.r_m)[0].size == 0
+    with open(tmp_path / "pk" / "summary.json") as fh:
+        assert json.load(fh)["n_grains"] == res.x_m.size
+    # the same call again is a reuse; changing the method rebuilds
+    assert prepare_packing(CELL, pk, tmp_path / "pk", log=None).reused
+
+
+def test_existing_foreign_folder_is_never_replaced(tmp_path):
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "precious.txt").write_text("keep me")
+    with pytest.raises(UserError, match="not a packing folder"):
+        prepare_packing(CELL, PackingParams(method="geometric"), tmp_path / "mine", log=None)
+    assert (tmp_path / "mine" / "precious.txt").read_text() == "keep me"
