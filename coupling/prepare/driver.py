@@ -197,6 +197,9 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
         raise UserError(f"nprocs must be a positive integer, got {nprocs!r}")
     if engine not in ("auto", "library", "executable"):
         raise UserError(f"engine must be auto, library or executable, got {engine!r}")
+    if any(int(os.environ.get(v, "1") or 1) > 1 for v in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE")):
+        raise UserError("prepare runs LIGGGHTS itself: start it without mpirun and give the number "
+                        "of ranks with --np N")
     if engine == "auto":
         engine = "library" if nprocs == 1 else "executable"
     if engine == "library" and nprocs > 1:
@@ -337,6 +340,15 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
         summary["wall_time_s"] = time.perf_counter() - t0
         output.write_summary(tmp, summary)
         _replace_folder(tmp, folder)
+        (folder.parent / f"{folder.name}.failed.log").unlink(missing_ok=True)
+    except NumericalError as exc:
+        # keep the LIGGGHTS log of a failed rain beside the folder (it says why); no packing
+        failed_log = folder.parent / f"{folder.name}.failed.log"
+        log_file = tmp / "work" / "log.liggghts"
+        if log_file.is_file():
+            shutil.move(str(log_file), str(failed_log))
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise NumericalError(str(exc).replace(str(log_file), str(failed_log))) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

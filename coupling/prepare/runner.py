@@ -71,8 +71,8 @@ def run_library(script: Path, variables: Mapping[str, object], workdir: Path,
                 log_name: str = "log.liggghts") -> Path:
     """Run the script in this process through ``coupling.engine.Liggghts``; return the log path.
 
-    Serial: a prepare started under mpirun is refused (every rank would prepare on its own);
-    parallel runs go through :func:`run_executable` with ``nprocs``.
+    Serial (on MPI.COMM_SELF); parallel runs go through :func:`run_executable` with ``nprocs``.
+    The driver refuses to be started under mpirun (every rank would prepare on its own).
     """
     try:
         from coupling.engine import Liggghts  # the project's only ctypes layer
@@ -80,9 +80,6 @@ def run_library(script: Path, variables: Mapping[str, object], workdir: Path,
         raise UserError(f"the LIGGGHTS library binding is not available ({exc}); "
                         f"use --engine executable") from None
     from mpi4py import MPI
-    if MPI.COMM_WORLD.Get_size() > 1:
-        raise UserError("the preparation runs LIGGGHTS itself: start it without mpirun and "
-                        "give the number of ranks with --np N")
     log = workdir / log_name
     cwd = os.getcwd()
     os.chdir(workdir)  # relative file names in the script resolve in workdir, as for the executable

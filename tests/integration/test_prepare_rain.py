@@ -128,9 +128,10 @@ def test_reuse_same_parameters_and_reproducible_seed(prepared, tmp_path):
 
 def test_failed_prepare_leaves_nothing(tmp_path):
     pk = PackingParams(seed=1, max_settle_time_s=0.01)
-    with pytest.raises(NumericalError, match="did not come to rest"):
+    with pytest.raises(NumericalError, match="did not come to rest.*packing.failed.log"):
         prepare_packing(CellParams(r_in_m=3e-3, r_out_m=0.015), pk, tmp_path / "packing", log=None)
-    assert list(tmp_path.iterdir()) == []
+    # no packing folder, no temporary folder: only the log of the failed rain
+    assert [p.name for p in tmp_path.iterdir()] == ["packing.failed.log"]
 
 
 @pytest.mark.parametrize("cell, packing, message", [
