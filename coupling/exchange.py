@@ -30,9 +30,9 @@ Grid to grains (``drag_forces``)
     it is exactly the force of the pressure drop on the bed (pressure drop x cross-section).
     ``rho_eff_c`` is the solid fraction of the part of the cell inside the annulus (cells cut
     by the inlet or rim circle are only partly bed; ``domain_area_fraction``).
-    The cell pressure gradient is the mean of the two face gradients on each axis; across a
-    face cut by a circle the boundary value is placed at the circle (cut distance theta h),
-    as in the solver. It assumes that inactive cells hold their boundary pressure, as the
+    The cell pressure gradient combines the two face gradients on each axis (second-order
+    three-point derivative); across a face cut by a circle the boundary value is placed at
+    the circle (cut distance theta h), as in the solver. It assumes that inactive cells hold their boundary pressure, as the
     pressure returned by ``PressureSolver`` does.
 """
 
@@ -173,10 +173,13 @@ def effective_solid_fraction(grid: CellGrid, solid_fraction_2d: np.ndarray) -> n
 def cell_pressure_gradient(grid: CellGrid, pressure_pa, min_cut_fraction: float = 1e-3):
     """(dP/dx, dP/dy) [Pa/m] per cell, each grid.shape.
 
-    Mean of the two face gradients on each axis. Faces between two active (or two inactive)
-    cells use the centre difference over h; a face crossed by the inlet or rim circle uses the
-    difference to the boundary value over the cut distance theta h, the inactive cell's value
-    being taken as the boundary value. Grid-edge faces count as zero gradient.
+    On each axis the cell gradient combines the two face gradients g_-, g_+ with the
+    distances d_-, d_+ from the centre to the neighbouring values:
+    (d_- g_+ + d_+ g_-) / (d_- + d_+), the second-order three-point derivative on an uneven
+    stencil (the plain mean for d_- = d_+ = h). A face crossed by the inlet or rim circle
+    carries the difference to the boundary value over the cut distance theta h (as in the
+    solver), the inactive cell's value being taken as the boundary value. Grid-edge faces
+    count as zero gradient.
     """
     _check_grid(grid)
     P = _check_field("pressure_pa", pressure_pa, grid)
@@ -186,21 +189,26 @@ def cell_pressure_gradient(grid: CellGrid, pressure_pa, min_cut_fraction: float 
     gfy = np.zeros((n + 1, n))
     gfx[:, 1:-1] = (P[:, 1:] - P[:, :-1]) / h
     gfy[1:-1, :] = (P[1:, :] - P[:-1, :]) / h
+    # distances from each cell centre to its value on the -x, +x, -y, +y side
+    dxm = np.full((n, n), h)
+    dxp = np.full((n, n), h)
+    dym = np.full((n, n), h)
+    dyp = np.full((n, n), h)
     Pf = P.ravel()
     for cf in (geo.inlet_faces, geo.rim_faces):
-        g = cf.sign * (Pf[cf.other] - Pf[cf.cell]) / (cf.theta * h)
+        d = cf.theta * h
+        g = cf.sign * (Pf[cf.other] - Pf[cf.cell]) / d
         j, i = np.divmod(cf.cell, n)
         fwd = cf.sign > 0
         xm = cf.axis == 0
-        sel = xm & fwd
-        gfx[j[sel], i[sel] + 1] = g[sel]
-        sel = xm & ~fwd
-        gfx[j[sel], i[sel]] = g[sel]
-        sel = ~xm & fwd
-        gfy[j[sel] + 1, i[sel]] = g[sel]
-        sel = ~xm & ~fwd
-        gfy[j[sel], i[sel]] = g[sel]
-    return 0.5 * (gfx[:, :-1] + gfx[:, 1:]), 0.5 * (gfy[:-1, :] + gfy[1:, :])
+        for sel, face, dist in (((xm & fwd), (gfx, j, i + 1), dxp), ((xm & ~fwd), (gfx, j, i), dxm),
+                                ((~xm & fwd), (gfy, j + 1, i), dyp), ((~xm & ~fwd), (gfy, j, i), dym)):
+            arr, fj, fi = face
+            arr[fj[sel], fi[sel]] = g[sel]
+            dist[j[sel], i[sel]] = d[sel]
+    gx = (dxm * gfx[:, 1:] + dxp * gfx[:, :-1]) / (dxm + dxp)
+    gy = (dym * gfy[1:, :] + dyp * gfy[:-1, :]) / (dym + dyp)
+    return gx, gy
 
 
 def drag_forces(grid: CellGrid, pressure_pa, solid_fraction_2d, x_m, y_m, r_m, gap_m,
