@@ -62,18 +62,23 @@ def write_picture(folder: Path, x_m: np.ndarray, y_m: np.ndarray, r_m: np.ndarra
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.collections import EllipseCollection
+    from matplotlib.ticker import FuncFormatter
 
-    ncols = 2 if profile is not None else 1
-    fig, axes = plt.subplots(1, ncols, figsize=(6.5 * ncols if ncols == 1 else 11, 6),
-                             gridspec_kw={"width_ratios": [2, 1]} if ncols == 2 else None)
-    ax = axes[0] if ncols == 2 else axes
-    ax.add_collection(EllipseCollection(2 * r_m, 2 * r_m, np.zeros_like(r_m), units="xy",
-                                        offsets=np.column_stack([x_m, y_m]),
-                                        offset_transform=ax.transData,
-                                        facecolors="0.35", edgecolors="none"))
+    d_mean = 2.0 * float(np.mean(r_m)) if r_m.size else r_out_m / 10
+    zoom = min(r_out_m, 20.0 * d_mean)       # side of the close-up window [m]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 5.6), gridspec_kw={"width_ratios": [1.6, 1, 0.9]})
+    ax, axz, ax2 = axes
+    offsets = np.column_stack([x_m, y_m])
+    for a in (ax, axz):
+        a.add_collection(EllipseCollection(2 * r_m, 2 * r_m, np.zeros_like(r_m), units="xy",
+                                           offsets=offsets, offset_transform=a.transData,
+                                           facecolors="0.35", edgecolors="none"))
+        a.set_aspect("equal")
+        a.set_xlabel("x [m]")
     t = np.linspace(0, 2 * np.pi, 400)
     for rad in (r_in_m, r_out_m):
-        ax.plot(rad * np.cos(t), rad * np.sin(t), color="tab:red", lw=0.6)
+        for a in (ax, axz):
+            a.plot(rad * np.cos(t), rad * np.sin(t), color="tab:red", lw=0.6)
     # gravity during the filling, drawn in the empty top-left corner (outside the rim)
     ax.annotate("", xy=(-0.93 * r_out_m, 0.68 * r_out_m), xytext=(-0.93 * r_out_m, 0.98 * r_out_m),
                 arrowprops=dict(arrowstyle="->", color="tab:blue"))
@@ -81,19 +86,27 @@ def write_picture(folder: Path, x_m: np.ndarray, y_m: np.ndarray, r_m: np.ndarra
     lim = 1.02 * r_out_m
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(title, fontsize=9)
-    if ncols == 2:
-        ax2 = axes[1]
+    ax.add_patch(plt.Rectangle((-0.5 * zoom, -0.5 * zoom), zoom, zoom, fill=False, ec="tab:orange", lw=0.8))
+    axz.set_xlim(-0.5 * zoom, 0.5 * zoom)
+    axz.set_ylim(-0.5 * zoom, 0.5 * zoom)
+    axz.set_title("close-up around the inlet (orange square)", fontsize=9)
+    mm = FuncFormatter(lambda v, _pos: f"{1e3 * v:.4g}")
+    axz.xaxis.set_major_formatter(mm)
+    axz.yaxis.set_major_formatter(mm)
+    axz.set_xlabel("x [mm]")
+    axz.set_ylabel("y [mm]")
+    if profile is not None:
         ax2.plot(profile, profile_y_m, ".-", ms=3)
         ax2.axhline(2 * r_out_m, color="tab:red", lw=0.6)
         ax2.set_xlabel("2D solid fraction of the pile")
         ax2.set_ylabel("height above the floor [m]")
-        ax2.set_title("raw pile, before the cut", fontsize=9)
+        ax2.set_title("raw pile versus height, before the cut", fontsize=9)
         ax2.set_xlim(0.7, 0.9)
         ax2.grid(alpha=0.3)
+    else:
+        ax2.axis("off")
     fig.tight_layout()
     fig.savefig(folder / PICTURE_FILE, dpi=150)
     plt.close(fig)
