@@ -41,11 +41,16 @@ class CellGrid:
     h_m : float
         Cell size [m]. Must resolve the inlet: ``h_m <= r_in_m`` (at least a 2x2 block of
         cells inside the hole), otherwise ValueError.
+    margin_m : float
+        Extra width beyond the rim that the grid must cover [m] (default 0: one cell).
+        A grid that must hold whole grains whose centres are inside the rim needs the
+        largest grain radius here.
     """
 
     r_in_m: float
     r_out_m: float
     h_m: float
+    margin_m: float = 0.0
     n: int = field(init=False)
     half_width_m: float = field(init=False)
 
@@ -61,9 +66,11 @@ class CellGrid:
             raise ValueError(
                 f"CellGrid: cell size h_m={self.h_m} cannot resolve the inlet hole of radius r_in_m={self.r_in_m}; "
                 f"use h_m <= r_in_m")
+        if not (isinstance(self.margin_m, (int, float)) and math.isfinite(self.margin_m) and self.margin_m >= 0):
+            raise ValueError(f"CellGrid: margin_m must be >= 0 m, got {self.margin_m!r}")
         # Even number of cells so that the origin is a cell corner and the grid is symmetric;
-        # at least one full cell of margin beyond the rim.
-        n = 2 * int(math.ceil(self.r_out_m / self.h_m + 1.0))
+        # at least one full cell of margin beyond the rim (plus margin_m).
+        n = 2 * int(math.ceil((self.r_out_m + self.margin_m) / self.h_m + 1.0))
         object.__setattr__(self, "n", n)
         object.__setattr__(self, "half_width_m", 0.5 * n * self.h_m)
 

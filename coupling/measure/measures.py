@@ -90,13 +90,17 @@ class Measurer:
             raise UserError(f"Measurer: params must be MeasureParams, got {type(self.params).__name__}")
         p = self.params
         self.r_in_m, self.r_out_m = _geometry(initial)
-        try:
-            self.empty_grid = CellGrid(r_in_m=self.r_in_m, r_out_m=self.r_out_m, h_m=p.empty_pixel_m)
-            self.fraction_grid = CellGrid(r_in_m=self.r_in_m, r_out_m=self.r_out_m, h_m=p.fraction_h_m)
-        except ValueError as exc:
-            raise UserError(f"Measurer: {exc}") from None
         x0, y0, r0 = check_grains(_get(initial, "x_m"), _get(initial, "y_m"), _get(initial, "r_m"),
                                   what="initial packing")
+        # the rasters hold whole grains whose centres are inside the rim
+        margin = float(r0.max())
+        try:
+            self.empty_grid = CellGrid(r_in_m=self.r_in_m, r_out_m=self.r_out_m, h_m=p.empty_pixel_m,
+                                       margin_m=margin)
+            self.fraction_grid = CellGrid(r_in_m=self.r_in_m, r_out_m=self.r_out_m, h_m=p.fraction_h_m,
+                                          margin_m=margin)
+        except ValueError as exc:
+            raise UserError(f"Measurer: {exc}") from None
         self._x0, self._y0 = x0, y0
         self._id0 = self._ids(initial, x0.size)
         g = self.fraction_grid
