@@ -20,6 +20,7 @@ from coupling.errors import UserError
 SUBCOMMAND_MODULES = [
     "coupling.engine.cli",      # heleshaw liggghts SCRIPT [-var NAME VALUE ...]
     "coupling.prepare.cli",     # heleshaw prepare CASE [--out DIR]
+    "coupling.run.cli",         # heleshaw run CASE [--out DIR]
     "coupling.analysis_cli",    # heleshaw analyze RUN_DIR / heleshaw plot RUN_DIR
 ]
 

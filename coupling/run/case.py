@@ -1,0 +1,273 @@
+"""The case file of an injection run: every physical and numerical parameter, with units.
+
+A case is a folder ``cases/<name>/`` holding ``case.toml``. Tables:
+
+``[cell]``       geometry (coupling.prepare.params.CellParams): r_in_m, r_out_m, gap_m
+``[packing]``    preparation (coupling.prepare.params.PackingParams)
+``[injection]``  InjectionParams: overpressure_pa, duration_s, ...
+``[gas]``        AirParams: viscosity, real bead radius, Carman-Kozeny cutoff
+``[grains]``     GrainParams: glass density
+``[friction]``   FrictionParams: gamma, lambda (eq. 1), gravity, stress refresh
+``[numerics]``   NumericsParams: contact stiffness, damping, time step, coupling interval, grid
+``[output]``     OutputParams: snapshot interval, VTK, figures
+``[measure]``    coupling.measure.MeasureParams: thresholds of the paper's measures
+``[solver]``     coupling.pressure.SolverParams: tolerances of the pressure solver
+
+Unknown tables and keys are refused, as are missing required keys and wrong types
+(coupling.config). The resolved case (every default filled in) is saved with each run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from coupling.config import dump_toml, from_table, read_toml, to_table
+from coupling.errors import UserError
+from coupling.measure import MeasureParams
+from coupling.prepare.params import CellParams, PackingParams
+from coupling.pressure import GasParams, SolverParams
+
+
+def _positive(obj, *names):
+    for n in names:
+        v = getattr(obj, n)
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{n} must be a positive finite number, got {v!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class InjectionParams:
+    """The injection (paper section II-III).
+
+    overpressure_pa : inlet overpressure above atmospheric [Pa] (paper: 1.26, 2.34, 2.58, 3.0 kPa).
+    duration_s : simulated time after the valve opens [s].
+    p_atm_pa : atmospheric pressure at the rim [Pa].
+    packing_dir : optional folder of a prepared packing (relative to the case file); when
+        absent the packing is prepared (or reused) in ``cases/<name>/packing``.
+    """
+
+    overpressure_pa: float
+    duration_s: float = 0.3
+    p_atm_pa: float = 101325.0
+    packing_dir: str | None = None
+
+    def __post_init__(self):
+        _positive(self, "duration_s", "p_atm_pa")
+        if not (math.isfinite(self.overpressure_pa) and self.overpressure_pa >= 0):
+            raise ValueError(f"overpressure_pa must be >= 0 Pa, got {self.overpressure_pa!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class AirParams:
+    """Air and the real beads (eq. 2-3). viscosity_pa_s [Pa s]; bead_radius_m: radius of the
+    REAL beads in Carman-Kozeny [m] (75-150 um diameters -> 56 um); rho_min_3d: cutoff of
+    the 3D solid fraction in the permeability; air_density_atm_kg_m3 [kg/m^3] (for kg/s)."""
+
+    viscosity_pa_s: float = 1.8e-5
+    bead_radius_m: float = 56e-6
+    rho_min_3d: float = 0.25
+    air_density_atm_kg_m3: float = 1.204
+
+    def __post_init__(self):
+        _positive(self, "viscosity_pa_s", "bead_radius_m", "air_density_atm_kg_m3")
+        if not 0 < self.rho_min_3d < 1:
+            raise ValueError(f"rho_min_3d must lie in (0, 1), got {self.rho_min_3d!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class GrainParams:
+    """The grains. rho_glass_kg_m3: density of the glass [kg/m^3] (paper: 2.6 g/cm^3).
+
+    A numerical grain of radius r stands for the column of real beads over its share of the
+    cell (gap d, 3D solid fraction (2/3) rho_2D); its mass is (2/3) rho_glass d pi r^2, so
+    LIGGGHTS (2D: mass = pi r^2 density) gets density = (2/3) rho_glass d."""
+
+    rho_glass_kg_m3: float = 2600.0
+
+    def __post_init__(self):
+        _positive(self, "rho_glass_kg_m3")
+
+    def liggghts_density(self, gap_m: float) -> float:
+        return 2.0 / 3.0 * self.rho_glass_kg_m3 * gap_m
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrictionParams:
+    """Plate friction, eq. (1): gamma (Coulomb), janssen_lambda (lambda of eq. 1; 'lambda' is
+    a Python keyword), gravity_m_s2 normal to the plates, stress_every: refresh the grain
+    stress every N DEM steps (fix plate_friction keyword every)."""
+
+    gamma: float = 0.25
+    janssen_lambda: float = 1.0
+    gravity_m_s2: float = 9.81
+    stress_every: int = 1
+
+    def __post_init__(self):
+        for n in ("gamma", "janssen_lambda", "gravity_m_s2"):
+            v = getattr(self, n)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{n} must be >= 0, got {v!r}")
+        if self.stress_every < 1:
+            raise ValueError(f"stress_every must be >= 1, got {self.stress_every!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class NumericsParams:
+    """Numerical parameters.
+
+    kn_N_per_m : contact stiffness [N/m] of the frictionless linear contacts (paper IV.A:
+        a hard-sphere approximation; results must not change with kn x 5).
+    gamman_per_s : normal damping [1/s] (hooke/stiffness: times the effective mass).
+    dt_s : DEM time step [s]; must resolve the contact time pi sqrt(m_eff/kn) of the
+        lightest pair (checked: at least 10 steps).
+    steps_per_coupling : DEM steps per coupling interval (drag held over it).
+    cell_size_m : pressure-grid cell size [m] (<= r_in_m).
+    skin_m : neighbour-list skin [m].
+    drag_rho_min_2d : lower cutoff of the 2D solid fraction in the drag -grad P / n (the
+        volume a grain stands for is d pi r^2 / max(rho_2D, cutoff)); 0.375 = (3/2) 0.25.
+    max_overlap_fraction : stop when a contact overlap exceeds this fraction of the
+        smaller diameter (checked at each snapshot).
+    seed : seed of anything random in the run (the packing has its own).
+    """
+
+    kn_N_per_m: float = 1000.0
+    gamman_per_s: float = 1.0e4
+    dt_s: float = 4e-6
+    steps_per_coupling: int = 25
+    cell_size_m: float = 1e-3
+    skin_m: float = 2e-4
+    drag_rho_min_2d: float = 0.375
+    max_overlap_fraction: float = 0.05
+    seed: int = 1
+
+    def __post_init__(self):
+        _positive(self, "kn_N_per_m", "dt_s", "cell_size_m", "skin_m", "drag_rho_min_2d",
+                  "max_overlap_fraction")
+        if self.gamman_per_s < 0:
+            raise ValueError(f"gamman_per_s must be >= 0, got {self.gamman_per_s!r}")
+        if self.steps_per_coupling < 1:
+            raise ValueError(f"steps_per_coupling must be >= 1, got {self.steps_per_coupling!r}")
+
+    @property
+    def coupling_interval_s(self) -> float:
+        return self.dt_s * self.steps_per_coupling
+
+
+@dataclass(frozen=True, kw_only=True)
+class OutputParams:
+    """snapshot_every_s: interval of snapshots, measures and time-series rows [s];
+    vtk / figures: write VTK series and PNG figures; progress: show a progress line."""
+
+    snapshot_every_s: float = 0.005
+    vtk: bool = True
+    figures: bool = True
+    progress: bool = True
+
+    def __post_init__(self):
+        _positive(self, "snapshot_every_s")
+
+
+TABLES: dict[str, type] = {
+    "cell": CellParams, "packing": PackingParams, "injection": InjectionParams, "gas": AirParams,
+    "grains": GrainParams, "friction": FrictionParams, "numerics": NumericsParams,
+    "output": OutputParams, "measure": MeasureParams, "solver": SolverParams,
+}
+REQUIRED_TABLES = ("cell", "injection")
+
+
+@dataclass(frozen=True)
+class Case:
+    """A resolved case: one frozen parameter set per table, plus where it came from."""
+
+    name: str
+    path: Path
+    cell: CellParams
+    packing: PackingParams
+    injection: InjectionParams
+    gas: AirParams
+    grains: GrainParams
+    friction: FrictionParams
+    numerics: NumericsParams
+    output: OutputParams
+    measure: MeasureParams
+    solver: SolverParams
+    overrides: dict = field(default_factory=dict)
+
+    @property
+    def folder(self) -> Path:
+        return self.path.parent
+
+    def gas_params(self) -> GasParams:
+        return GasParams(overpressure_pa=self.injection.overpressure_pa, p_atm_pa=self.injection.p_atm_pa,
+                         viscosity_pa_s=self.gas.viscosity_pa_s, bead_radius_m=self.gas.bead_radius_m,
+                         rho_min_3d=self.gas.rho_min_3d, gap_m=self.cell.gap_m,
+                         air_density_atm_kg_m3=self.gas.air_density_atm_kg_m3)
+
+    def packing_folder(self) -> Path:
+        if self.injection.packing_dir is not None:
+            return (self.folder / self.injection.packing_dir).resolve()
+        return self.folder / "packing"
+
+    def to_toml(self) -> str:
+        tables = {name: to_table(getattr(self, name)) for name in TABLES}
+        head = f"# resolved case '{self.name}' (from {self.path}); every default filled in\n"
+        return head + dump_toml(tables)
+
+
+def load_case(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None) -> Case:
+    """Read and validate a case (a folder with case.toml, or the file itself).
+
+    ``overrides``: {table: {key: value}} applied on top of the file (the convergence checks
+    use it, e.g. {"numerics": {"kn_N_per_m": 5000.0}}).
+    """
+    p = Path(path)
+    file = p / "case.toml" if p.is_dir() else p
+    data = read_toml(file)
+    for name, table in (overrides or {}).items():
+        data.setdefault(name, {})
+        data[name] = {**data[name], **table}
+    for name in data:
+        if name not in TABLES:
+            raise UserError(f"{file}: unknown table [{name}] (valid: {', '.join(TABLES)})")
+        if not isinstance(data[name], dict):
+            raise UserError(f"{file}: '{name}' must be a table [{name}]")
+    for name in REQUIRED_TABLES:
+        if name not in data:
+            raise UserError(f"{file}: missing table [{name}]")
+    values = {name: from_table(cls, data.get(name), f"{file} [{name}]") for name, cls in TABLES.items()}
+    case = Case(name=file.parent.name, path=file.resolve(), overrides=dict(overrides or {}), **values)
+    _check_consistency(case, file)
+    return case
+
+
+def _check_consistency(case: Case, file: Path) -> None:
+    """Checks across tables, before anything runs."""
+    nm = case.numerics
+    if nm.cell_size_m > case.cell.r_in_m:
+        raise UserError(f"{file} [numerics]: cell_size_m={nm.cell_size_m} cannot resolve the inlet "
+                        f"of radius r_in_m={case.cell.r_in_m}; use cell_size_m <= r_in_m")
+    if case.output.snapshot_every_s < nm.coupling_interval_s:
+        raise UserError(f"{file} [output]: snapshot_every_s={case.output.snapshot_every_s} is shorter "
+                        f"than one coupling interval ({nm.coupling_interval_s:g} s)")
+    # the lightest contact (two smallest grains) must be resolved by the time step
+    d_mean = case.packing.d_mean_m if getattr(case.packing, "d_mean_m", None) else case.cell.gap_m
+    ratio = getattr(case.packing, "d_ratio", 2.0)
+    d_min = 2.0 * d_mean / (1.0 + ratio)
+    m_min = math.pi * (0.5 * d_min) ** 2 * case.grains.liggghts_density(case.cell.gap_m)
+    t_contact = math.pi * math.sqrt(0.5 * m_min / nm.kn_N_per_m)
+    if nm.dt_s > t_contact / 10.0:
+        raise UserError(f"{file} [numerics]: dt_s={nm.dt_s:g} s does not resolve the contact time "
+                        f"{t_contact:.3g} s of the smallest grains (kn_N_per_m={nm.kn_N_per_m:g}); "
+                        f"use dt_s <= {t_contact / 10:.3g}")
+
+
+def resolved_tables(case: Case) -> dict[str, dict[str, Any]]:
+    return {name: to_table(getattr(case, name)) for name in TABLES}
+
+
+def replace(case: Case, **tables) -> Case:
+    return dataclasses.replace(case, **tables)

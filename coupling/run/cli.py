@@ -1,0 +1,144 @@
+"""``heleshaw run CASE [--out DIR] [--set TABLE.KEY=VALUE ...]``: the coupled injection.
+
+Serial, or under ``mpirun -np N heleshaw run CASE``. Prepares (or reuses) the packing,
+runs the injection and writes the run folder (default ``cases/<name>/runs/<time>``):
+summary.json, timeseries.csv, config.toml (the resolved case), status.json,
+snapshots/, vtk/ (ParaView: open vtk/grains.pvd and vtk/fields.pvd), figures/.
+
+Nothing is created before the case is validated; an existing non-empty --out is refused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import sys
+import time
+from pathlib import Path
+
+from coupling.errors import NumericalError, UserError
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("run", help="run the coupled air injection of a case",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("case", help="case folder (with case.toml) or case file")
+    p.add_argument("--out", help="run folder (must not exist or be empty)")
+    p.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                   help="override one case parameter, e.g. --set numerics.kn_N_per_m=5000 (repeatable)")
+    p.set_defaults(func=main)
+
+
+def parse_overrides(items: list[str]) -> dict[str, dict]:
+    out: dict[str, dict] = {}
+    for item in items:
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise UserError(f"--set {item!r}: expected TABLE.KEY=VALUE")
+        key, text = item.split("=", 1)
+        table, name = key.split(".", 1)
+        try:
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            value = text                     # a bare word: a string
+        if text in ("true", "false"):
+            value = text == "true"
+        out.setdefault(table, {})[name] = value
+    return out
+
+
+def get_packing(case, comm):
+    """The packing of the case: the given packing_dir (must exist), else prepared/reused."""
+    from mpi4py import MPI
+
+    from coupling.prepare.driver import prepare_packing
+
+    folder = case.packing_folder()
+    result, error = None, None
+    if comm.Get_rank() == 0:
+        try:
+            if case.injection.packing_dir is not None:
+                result = load_packing_dir(folder)
+            else:
+                result = prepare_packing(case.cell, case.packing, folder, engine="library",
+                                         log=lambda m: print(f"[prepare] {m}", file=sys.stderr))
+                result = _Packing(result.x_m, result.y_m, result.r_m, result.summary, folder)
+        except UserError as exc:
+            error = str(exc)
+    error = comm.bcast(error, root=0)
+    if error:
+        raise UserError(error)
+    return comm.bcast(result, root=0)
+
+
+class _Packing:
+    def __init__(self, x_m, y_m, r_m, summary, folder):
+        self.x_m, self.y_m, self.r_m, self.summary, self.folder = x_m, y_m, r_m, summary, folder
+
+
+def load_packing_dir(folder: Path) -> _Packing:
+    import json
+
+    import numpy as np
+    npz = folder / "packing.npz"
+    if not npz.is_file():
+        raise UserError(f"packing not found: {npz} (run 'heleshaw prepare' or fix [injection] packing_dir)")
+    with np.load(npz) as z:
+        x, y, r = z["x_m"], z["y_m"], z["r_m"]
+    summary_file = folder / "summary.json"
+    summary = json.loads(summary_file.read_text()) if summary_file.is_file() else {}
+    return _Packing(x, y, r, summary, folder)
+
+
+def check_packing_matches(case, packing) -> None:
+    s = packing.summary
+    for key, want in (("r_in_m", case.cell.r_in_m), ("r_out_m", case.cell.r_out_m)):
+        if key in s and abs(float(s[key]) - want) > 1e-12:
+            raise UserError(f"packing {packing.folder}: {key}={s[key]} but the case says {want}")
+
+
+def main(args: argparse.Namespace) -> int:
+    from mpi4py import MPI
+
+    from coupling.run.case import load_case
+    from coupling.run.driver import _status, default_run_dir, run_injection
+    from coupling.io import write_text_atomic
+
+    comm = MPI.COMM_WORLD
+    rank = comm.Get_rank()
+    case = load_case(args.case, parse_overrides(args.set))          # validates everything
+    run_dir = Path(args.out) if args.out else default_run_dir(case)
+    if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):
+        raise UserError(f"run folder {run_dir} exists and is not empty; choose another --out")
+    packing = get_packing(case, comm)
+    check_packing_matches(case, packing)
+    if rank == 0:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(run_dir / "config.toml", case.to_toml())
+        _status(run_dir, "incomplete", reason="running, or killed before the end",
+                started=time.strftime("%Y-%m-%dT%H:%M:%S"))
+    comm.Barrier()
+    try:
+        result = run_injection(case, packing, run_dir, comm=comm)
+    except NumericalError as exc:
+        if rank == 0:
+            _status(run_dir, "failed", reason=str(exc))
+        print(f"heleshaw run: numerical failure: {exc}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        if rank == 0:
+            _status(run_dir, "interrupted")
+        raise
+    except UserError as exc:
+        if rank == 0:
+            _status(run_dir, "failed", reason=str(exc))
+        raise
+    if rank == 0:
+        _status(run_dir, "complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
+        s = result.summary
+        fmt = lambda v, scale=1e3, unit="mm": "-" if v is None else f"{scale * v:.1f} {unit}"
+        print(f"heleshaw run: {case.name}: regime {s.get('regime')}, r_i = {fmt(s.get('r_i_m'))}, "
+              f"r_c = {fmt(s.get('r_c_m'))}, A_i = {fmt(s.get('A_i_m2'), 1e4, 'cm^2')}, "
+              f"removed {s.get('n_grains_removed')} grains, wall {s.get('wall_time_s')} s")
+        print(f"heleshaw run: results in {run_dir} (figures: {run_dir / 'figures'}, "
+              f"ParaView: {run_dir / 'vtk'})")
+    return 0

@@ -1,0 +1,372 @@
+"""The coupled injection run: LIGGGHTS grains + gas pressure + plate friction.
+
+One coupling interval (``numerics.steps_per_coupling`` DEM steps of ``dt_s``):
+
+1. every rank deposits its local grains on the grid (exact disc/cell overlaps); the
+   per-cell sums are added over the ranks (one Allreduce), giving the 2D solid fraction
+   and the solid velocity everywhere, identical on all ranks;
+2. rank 0 advances the gas pressure implicitly over the interval (paper eq. 2-3) and
+   broadcasts it;
+3. every rank computes the drag -grad P / n (eq. 4) of its grains and writes it into
+   LIGGGHTS (``fix drag``, an external force held over the interval);
+4. LIGGGHTS advances the grains: contacts, drag, plate friction (eq. 1, last force),
+   velocity Verlet;
+5. grains beyond the open rim are removed and counted;
+6. at snapshot times: measures, snapshot, VTK, time-series row (rank 0 writes).
+
+The drag is explicit over the interval (computed from the grains at its start): the
+interval is short against the grain motion (a grain moves < 1e-3 of a cell per interval
+at the velocities seen here), and the pressure itself is implicit.
+
+The run folder is created only after the case has been validated and the packing is
+there; its ``status.json`` says ``running`` until the run ends (``complete``, ``failed``
+with the reason, or ``interrupted``); a killed run stays ``running`` = incomplete, and
+every file in the folder is readable (all written atomically or line by line).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coupling.engine.datafile import write_data
+from coupling.errors import NumericalError, UserError
+from coupling.exchange import deposit_sums, drag_forces, fields_from_sums
+from coupling.grid import CellGrid
+from coupling.io import TimeseriesWriter, write_json_atomic, write_snapshot, write_vtk
+from coupling.io.snapshots import Snapshot
+from coupling.measure import MEASURE_UNITS, Measurer, summarize_series
+from coupling.pressure import PressureSolver, permeability_from_solid_fraction_2d
+from coupling.run.case import Case
+
+REPO = Path(__file__).resolve().parents[2]
+LAYER_SCRIPT = REPO / "liggghts_inputs" / "hele_shaw_layer.in"
+
+#: Columns of timeseries.csv beyond the measures, with units.
+EXTRA_UNITS = {
+    "t_s": "s", "p_inlet_pa": "Pa", "p_mid_pa": "Pa", "n_grains": "1", "n_removed": "1",
+    "gas_in_m3_s": "m^3/s", "gas_out_m3_s": "m^3/s", "n_sliding": "1", "ke_J": "J",
+    "v_max_m_s": "m/s", "max_overlap_frac": "1", "newton_iterations": "1", "wall_s": "s",
+}
+
+
+@dataclass
+class Timers:
+    dem_s: float = 0.0
+    deposit_s: float = 0.0
+    pressure_s: float = 0.0
+    drag_s: float = 0.0
+    output_s: float = 0.0
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: round(v, 3) for k, v in self.__dict__.items()}
+
+
+@dataclass
+class RunResult:
+    run_dir: Path
+    summary: dict[str, Any]
+    timers: Timers = field(default_factory=Timers)
+
+
+def _status(run_dir: Path, status: str, **extra) -> None:
+    write_json_atomic(run_dir / "status.json", {"status": status, **extra})
+
+
+class _Progress:
+    """One status line on stderr: simulated time, ETA, r_i, grains removed."""
+
+    def __init__(self, total_s: float, enabled: bool):
+        self.total = total_s
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self.last_print = -1.0
+
+    def update(self, t_s: float, r_i_m: float, removed: int, regime: Any) -> None:
+        if not self.enabled:
+            return
+        wall = time.perf_counter() - self.t0
+        frac = min(1.0, t_s / self.total)
+        eta = wall * (1 - frac) / frac if frac > 0 else float("nan")
+        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+        ri = "-" if not np.isfinite(r_i_m) else f"{1e3 * r_i_m:.1f} mm"
+        line = (f"[{bar}] t={t_s:.4f}/{self.total:.4f} s  ETA {eta:6.0f} s  r_i={ri}  "
+                f"regime={regime}  removed={removed}")
+        if self.tty:
+            print("\r" + line, end="", file=sys.stderr, flush=True)
+        elif frac - self.last_print >= 0.1 or frac >= 1.0:
+            print(line, file=sys.stderr, flush=True)
+            self.last_print = frac
+
+    def done(self) -> None:
+        if self.enabled and self.tty:
+            print(file=sys.stderr)
+
+
+def default_run_dir(case: Case) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return case.folder / "runs" / stamp
+
+
+def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool = True,
+                  n_couplings: int | None = None, write_outputs: bool = True) -> RunResult:
+    """Run the coupled injection for ``case`` from ``packing`` (a PreparedPacking-like object
+    with x_m, y_m, r_m and summary) into ``run_dir`` (created by the caller, empty).
+
+    ``couple=False`` runs the same DEM (plate friction included) without the gas: no
+    deposition, no pressure, zero drag (the benchmark's reference). ``n_couplings`` stops
+    after that many intervals instead of ``duration_s``. ``write_outputs=False`` skips
+    snapshots/VTK/figures (benchmarks).
+    """
+    from mpi4py import MPI
+
+    from coupling.engine import Liggghts
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    rank = comm.Get_rank()
+    nm, cell = case.numerics, case.cell
+    run_dir = Path(run_dir)
+    grid = CellGrid(r_in_m=cell.r_in_m, r_out_m=cell.r_out_m, h_m=nm.cell_size_m)
+    density = case.grains.liggghts_density(cell.gap_m)
+
+    x0, y0, r0 = (np.asarray(packing.x_m, float), np.asarray(packing.y_m, float),
+                  np.asarray(packing.r_m, float))
+    _check_time_step(case, r0, density)
+    n_initial = int(x0.size)
+    margin = 4 * float(r0.max()) + 4 * nm.cell_size_m
+    half = cell.r_out_m + margin
+    data_file = run_dir / "initial.data"
+    if rank == 0:
+        write_data(data_file, x0, y0, r0, density, box_m=(-half, half, -half, half),
+                   title=f"heleshaw injection start, case {case.name}")
+    comm.Barrier()
+
+    solver = PressureSolver(grid, case.gas_params(), case.solver) if couple and rank == 0 else None
+    timers = Timers()
+    interval = nm.coupling_interval_s
+    total = n_couplings if n_couplings is not None else int(math.ceil(case.injection.duration_s / interval - 1e-9))
+    snap_every = max(1, int(round(case.output.snapshot_every_s / interval)))
+    progress = _Progress(total * interval, case.output.progress and rank == 0 and write_outputs)
+
+    lmp = Liggghts(comm=comm, screen=False, log_path=run_dir / "log.liggghts")
+    try:
+        lmp.set_variables({
+            "data_file": data_file, "kn_N_per_m": repr(nm.kn_N_per_m), "gamman_per_s": repr(nm.gamman_per_s),
+            "dt_s": repr(nm.dt_s), "skin_m": repr(nm.skin_m), "gamma": repr(case.friction.gamma),
+            "lambda": repr(case.friction.janssen_lambda), "gap_m": repr(cell.gap_m),
+            "gravity_m_s2": repr(case.friction.gravity_m_s2), "stress_every": case.friction.stress_every})
+        lmp.file(LAYER_SCRIPT)
+        # the open rim: grains whose centre passed it are removed (paper section II)
+        lmp.command(f"region beyond_rim cylinder z 0 0 {cell.r_out_m!r} INF INF side out units box")
+
+        pressure = solver.initial_pressure() if solver is not None else None
+        if couple:
+            pressure = comm.bcast(pressure, root=0)
+        measurer = None
+        ts = None
+        rows: list[dict[str, Any]] = []
+        n_removed = 0
+        fields = None
+        t_wall0 = time.perf_counter()
+        need_setup = True
+        snap_index = 0
+        for k in range(total + 1):
+            t_s = k * interval
+            # --- grains -> grid -------------------------------------------------------
+            x, v, r = lmp.x, lmp.v, lmp.radius
+            if not (np.all(np.isfinite(x[:, :2])) and np.all(np.isfinite(v[:, :2]))):
+                raise NumericalError(f"grain positions or velocities became NaN/inf at t = {t_s:.6f} s "
+                                     f"(time step {nm.dt_s:g} s too large for kn = {nm.kn_N_per_m:g} N/m?)")
+            if couple:
+                tc = time.perf_counter()
+                sums = deposit_sums(grid, x[:, 0], x[:, 1], r, v[:, 0], v[:, 1])
+                packed = np.concatenate(sums)
+                total_sums = np.empty_like(packed)
+                comm.Allreduce(packed, total_sums, op=MPI.SUM)
+                m = grid.n * grid.n
+                fields = fields_from_sums(grid, total_sums[:m], total_sums[m:2 * m], total_sums[2 * m:])
+                timers.deposit_s += time.perf_counter() - tc
+            is_snap = write_outputs and (k % snap_every == 0 or k == total)
+            if is_snap:
+                to = time.perf_counter()
+                row, measurer, ts = _output(case, lmp, comm, grid, run_dir, snap_index, t_s, pressure, fields,
+                                            solver, measurer, ts, n_removed, n_initial, t_wall0)
+                snap_index += 1
+                if rank == 0:
+                    rows.append(row)
+                    progress.update(t_s, row.get("r_i_m", float("nan")), n_removed, row.get("regime"))
+                timers.output_s += time.perf_counter() - to
+            if k == total:
+                break
+            # --- gas pressure over the interval (rank 0), broadcast -----------------------
+            if couple:
+                tc = time.perf_counter()
+                if rank == 0:
+                    pressure = solver.step(pressure, fields[0], fields[1], fields[2], interval)
+                pressure = comm.bcast(pressure, root=0)
+                timers.pressure_s += time.perf_counter() - tc
+                # --- grid -> grains: the drag of eq. (4) ---------------------------------
+                tc = time.perf_counter()
+                x, r = lmp.x, lmp.radius
+                fx, fy = drag_forces(grid, pressure, fields[0], x[:, 0], x[:, 1], r, cell.gap_m,
+                                     rho_min_2d=nm.drag_rho_min_2d)
+                timers.drag_s += time.perf_counter() - tc
+            ext = lmp.external_forces("drag")
+            ext[:, :] = 0.0
+            if couple and ext.shape[0]:
+                ext[:, 0] = fx
+                ext[:, 1] = fy
+            # --- DEM over the interval ----------------------------------------------------
+            tc = time.perf_counter()
+            lmp.command(f"run {nm.steps_per_coupling}" + ("" if need_setup else " pre no post no"))
+            need_setup = False
+            # --- open rim: remove grains beyond it ----------------------------------------
+            rr = np.hypot(lmp.x[:, 0], lmp.x[:, 1])
+            out_local = int(np.count_nonzero(rr > cell.r_out_m))
+            out_all = comm.allreduce(out_local, op=MPI.SUM)
+            if out_all:
+                lmp.command("delete_atoms region beyond_rim compress no")
+                n_removed += out_all
+                need_setup = True          # local atom lists changed: full setup next run
+            timers.dem_s += time.perf_counter() - tc
+        progress.done()
+        summary = None
+        if rank == 0 and write_outputs:
+            summary = _finish(case, run_dir, rows, n_removed, n_initial, time.perf_counter() - t_wall0, timers,
+                              comm.Get_size())
+        n_now = lmp.natoms
+        summary = comm.bcast(summary, root=0)
+    finally:
+        lmp.close()
+    if n_now + n_removed != n_initial:
+        raise NumericalError(f"grains not conserved: {n_now} in the cell + {n_removed} removed "
+                             f"!= {n_initial} at the start (lost atoms)")
+    return RunResult(run_dir=run_dir, summary=summary or {}, timers=timers)
+
+
+def _check_time_step(case: Case, r_m: np.ndarray, density: float) -> None:
+    m_min = math.pi * float(r_m.min()) ** 2 * density
+    t_contact = math.pi * math.sqrt(0.5 * m_min / case.numerics.kn_N_per_m)
+    if case.numerics.dt_s > t_contact / 10.0:
+        raise UserError(f"[numerics] dt_s={case.numerics.dt_s:g} s does not resolve the contact time "
+                        f"{t_contact:.3g} s of the smallest grains of this packing; use dt_s <= {t_contact / 10:.3g}")
+
+
+def _gather_grains(lmp, comm) -> dict[str, np.ndarray] | None:
+    """All grains on rank 0, sorted by ID (None on other ranks)."""
+    fric = lmp.fix_peratom("fric")
+    drag = lmp.external_forces("drag")
+    local = {
+        "id": lmp.id.astype(np.int64), "x_m": lmp.x[:, 0].copy(), "y_m": lmp.x[:, 1].copy(),
+        "r_m": lmp.radius.copy(), "vx_m_s": lmp.v[:, 0].copy(), "vy_m_s": lmp.v[:, 1].copy(),
+        "p_par_pa": fric[:, 0].copy(), "friction_N": np.hypot(fric[:, 1], fric[:, 2]),
+        "sliding": fric[:, 4].astype(np.int8), "fx_drag_N": drag[:, 0].copy(), "fy_drag_N": drag[:, 1].copy(),
+        "rmass": lmp.rmass.copy(),
+    }
+    parts = comm.gather(local, root=0)
+    if comm.Get_rank() != 0:
+        return None
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in local}
+    order = np.argsort(cat["id"])
+    return {k: a[order] for k, a in cat.items()}
+
+
+def max_overlap_fraction(x, y, r) -> float:
+    """Largest contact overlap as a fraction of the smaller diameter of the pair."""
+    from scipy.spatial import cKDTree
+    if x.size < 2:
+        return 0.0
+    pts = np.column_stack([x, y])
+    pairs = cKDTree(pts).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    if pairs.size == 0:
+        return 0.0
+    i, j = pairs[:, 0], pairs[:, 1]
+    dist = np.hypot(x[i] - x[j], y[i] - y[j])
+    overlap = r[i] + r[j] - dist
+    return float(max(0.0, np.max(overlap / (2.0 * np.minimum(r[i], r[j])))))
+
+
+def _output(case, lmp, comm, grid, run_dir, index, t_s, pressure, fields, solver, measurer, ts,
+            n_removed, n_initial, t_wall0):
+    grains = _gather_grains(lmp, comm)
+    n_sliding = lmp.fix_scalar("fric")
+    if comm.Get_rank() != 0:
+        return None, measurer, ts
+    cell, nm = case.cell, case.numerics
+    overlap = max_overlap_fraction(grains["x_m"], grains["y_m"], grains["r_m"])
+    if overlap > nm.max_overlap_fraction:
+        raise NumericalError(f"contact overlap {overlap:.3f} of a diameter at t = {t_s:.5f} s exceeds "
+                             f"max_overlap_fraction = {nm.max_overlap_fraction} (kn_N_per_m = {nm.kn_N_per_m:g} too soft?)")
+    if fields is None:   # uncoupled reference run: fields from the grains, no gas
+        from coupling.exchange import deposit
+        fields = deposit(grid, grains["x_m"], grains["y_m"], grains["r_m"], grains["vx_m_s"], grains["vy_m_s"])
+    if pressure is None:
+        pressure = np.full(grid.shape, case.injection.p_atm_pa)
+    snap = {
+        "t_s": t_s, "r_in_m": cell.r_in_m, "r_out_m": cell.r_out_m, "h_m": grid.h_m,
+        "pressure_pa": pressure, "solid_fraction_2d": fields[0], "ux_m_s": fields[1], "uy_m_s": fields[2],
+        "permeability_m2": permeability_from_solid_fraction_2d(fields[0], case.gas.bead_radius_m,
+                                                               case.gas.rho_min_3d),
+        "overpressure_pa": case.injection.overpressure_pa, "p_atm_pa": case.injection.p_atm_pa,
+        "gap_m": cell.gap_m, "bead_radius_m": case.gas.bead_radius_m,
+        **{k: grains[k] for k in ("id", "x_m", "y_m", "r_m", "vx_m_s", "vy_m_s", "p_par_pa", "friction_N",
+                                 "sliding", "fx_drag_N", "fy_drag_N")},
+    }
+    write_snapshot(run_dir, index, **snap)
+    snapshot = Snapshot(index=index, arrays={k: np.asarray(v) for k, v in snap.items()})
+    if measurer is None:
+        measurer = Measurer(snapshot, case.measure)
+    values = measurer.measure(snapshot)
+    if case.output.vtk:
+        write_vtk(run_dir, snapshot)
+    row = {"t_s": t_s, **values}
+    if solver is not None:
+        flux = solver.boundary_fluxes(pressure, fields[0], fields[1], fields[2])
+        row["gas_in_m3_s"] = flux.inlet_m3_s
+        row["gas_out_m3_s"] = flux.rim_m3_s
+        row["p_mid_pa"] = float(solver.pressure_at_radius(pressure, 0.5 * (cell.r_in_m + cell.r_out_m)))
+        row["newton_iterations"] = getattr(solver.stats, "newton_iterations", 0) if solver.stats else 0
+    row["p_inlet_pa"] = case.injection.p_atm_pa + case.injection.overpressure_pa
+    v2 = grains["vx_m_s"] ** 2 + grains["vy_m_s"] ** 2
+    row.update(n_grains=int(grains["id"].size), n_removed=n_removed, n_sliding=int(n_sliding),
+               ke_J=float(0.5 * np.sum(grains["rmass"] * v2)), v_max_m_s=float(np.sqrt(v2.max(initial=0.0))),
+               max_overlap_frac=overlap, wall_s=round(time.perf_counter() - t_wall0, 3))
+    if ts is None:
+        units = {**MEASURE_UNITS, **EXTRA_UNITS}
+        columns = ["t_s"] + [c for c in values if c != "t_s"] + [c for c in EXTRA_UNITS if c not in values and c != "t_s"]
+        ts = TimeseriesWriter(run_dir / "timeseries.csv", columns, units)
+    ts.append(row)
+    return row, measurer, ts
+
+
+def _finish(case, run_dir, rows, n_removed, n_initial, wall_s, timers, nranks) -> dict[str, Any]:
+    series = summarize_series(rows, case.measure, case.cell.r_out_m)
+    last = rows[-1]
+    summary = {
+        "case": case.name, "overpressure_pa": case.injection.overpressure_pa,
+        "regime": series["regime"],
+        **{k: last.get(k) for k in ("r_i_m", "r_c_m", "r_d_m", "r_min_m", "r_max_m", "ratio", "A_i_m2",
+                                   "A_c_m2", "k", "r_front_m")},
+        "t_stable_s": series["t_stable_s"], "t_breakthrough_s": series["t_breakthrough_s"],
+        "t_front_at_rim_s": series["t_front_at_rim_s"],
+        "n_grains_initial": n_initial, "n_grains_final": int(last["n_grains"]),
+        "n_grains_removed": n_removed, "simulated_s": last["t_s"], "wall_time_s": round(wall_s, 2),
+        "wall_time_breakdown_s": timers.as_dict(), "mpi_ranks": nranks,
+        "p_mid_pa_final": last.get("p_mid_pa"),
+    }
+    summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()}
+    write_json_atomic(run_dir / "summary.json", summary)
+    if case.output.figures:
+        from coupling.io import plot_run
+        try:
+            plot_run(run_dir, case.measure)
+        except Exception as exc:  # figures are not worth losing a finished run over
+            print(f"heleshaw run: warning: figures not written: {exc}", file=sys.stderr)
+    return summary
