@@ -1,0 +1,179 @@
+"""End-to-end injection runs on the real engine, in a 1.5 cm cell of ~660 grains.
+
+The packing is prepared once per test session (DEM rain, cut, shrink) and shared by the
+runs through [injection] packing_dir.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from coupling.io import read_snapshots, read_timeseries
+from coupling.run.case import load_case
+from coupling.run.cli import get_packing
+from coupling.run.driver import run_injection
+
+HERE = Path(__file__).resolve().parent
+TINY = HERE / "cases" / "tiny"
+P_ATM = 101325.0
+
+
+@pytest.fixture(scope="module")
+def tiny_packing(tmp_path_factory):
+    """The tiny case's packing, prepared once into a temporary folder."""
+    folder = tmp_path_factory.mktemp("tiny_case")
+    shutil.copy(TINY / "case.toml", folder / "case.toml")
+    case = load_case(folder)
+    packing = get_packing(case, MPI.COMM_WORLD)
+    return folder, packing
+
+
+def run_case(tmp_path, tiny_packing, **tables):
+    folder, packing = tiny_packing
+    case = load_case(folder, {"injection": {"packing_dir": str(folder / "packing")}, **tables})
+    run_dir = tmp_path / "run"
+    run_dir.mkdir(parents=True)
+    result = run_injection(case, packing, run_dir)
+    return result, run_dir, case
+
+
+def test_below_threshold_no_grain_moves_but_air_flows(tmp_path, tiny_packing):
+    result, run_dir, case = run_case(tmp_path, tiny_packing, injection={"overpressure_pa": 5.0,
+                                                                        "duration_s": 0.01})
+    s = result.summary
+    ts = read_timeseries(run_dir / "timeseries.csv")
+    assert s["regime"] == 1
+    assert s["n_grains_removed"] == 0
+    assert np.nanmax(ts["max_displacement_m"]) < 1e-5          # 1 % of a grain diameter
+    assert ts["gas_out_m3_s"][-1] > 0                          # the air permeates
+    assert P_ATM < ts["p_mid_pa"][-1] < P_ATM + 5.0
+
+
+def test_above_threshold_an_empty_region_opens_and_compacts_ahead(tmp_path, tiny_packing):
+    result, run_dir, case = run_case(tmp_path, tiny_packing, injection={"overpressure_pa": 400.0,
+                                                                        "duration_s": 0.02})
+    s = result.summary
+    assert s["regime"] >= 2
+    assert s["A_i_m2"] > 0 and s["A_c_m2"] > 0
+    assert s["r_i_m"] > case.cell.r_in_m
+    assert s["n_grains_final"] + s["n_grains_removed"] == s["n_grains_initial"]
+    ts = read_timeseries(run_dir / "timeseries.csv")
+    p_in = P_ATM + case.injection.overpressure_pa
+    assert np.all((ts["p_mid_pa"][1:] > P_ATM) & (ts["p_mid_pa"][1:] < p_in))
+    snaps = list(read_snapshots(run_dir))
+    assert len(snaps) == len(ts["t_s"])
+    assert (run_dir / "config.toml").is_file()
+
+
+def test_same_case_and_seed_give_the_same_summary_twice(tmp_path, tiny_packing):
+    kw = dict(injection={"overpressure_pa": 400.0, "duration_s": 0.01})
+    a, _, _ = run_case(tmp_path / "a", tiny_packing, **kw)
+    b, _, _ = run_case(tmp_path / "b", tiny_packing, **kw)
+    drop = {"wall_time_s", "wall_time_breakdown_s"}
+    sa = {k: v for k, v in a.summary.items() if k not in drop}
+    sb = {k: v for k, v in b.summary.items() if k not in drop}
+    assert sa == sb
+
+
+def _cli(*args, cwd=None, timeout=300, env=None):
+    return subprocess.run([sys.executable, "-m", "coupling.cli", *args], capture_output=True, text=True,
+                          errors="replace", cwd=cwd, timeout=timeout, env=env)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (("[injection]", "[injection]\ncolour = 3"), "unknown key 'colour'"),
+    (("overpressure_pa = 1000.0", "overpressure_pa = \"high\""), "key 'overpressure_pa' must be float"),
+    (("r_out_m = 0.015", "r_out_mm = 15"), "unknown key 'r_out_mm' (did you mean r_out_m?)"),
+    (("[injection]", "[injection]\npacking_dir = \"no/such/folder\""), "packing not found"),
+    (("[output]", "[outputs]"), "unknown table [outputs]"),
+])
+def test_bad_case_stops_before_running_and_writes_nothing(tmp_path, edit, message):
+    text = (TINY / "case.toml").read_text()
+    assert edit[0] in text
+    case_dir = tmp_path / "bad"
+    case_dir.mkdir()
+    (case_dir / "case.toml").write_text(text.replace(edit[0], edit[1], 1))
+    out = tmp_path / "out"
+    proc = _cli("run", str(case_dir), "--out", str(out))
+    assert proc.returncode == 2, proc.stderr
+    lines = [l for l in proc.stderr.splitlines() if l.startswith("heleshaw")]
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+    assert not (case_dir / "packing").exists()
+
+
+def test_existing_run_folder_is_not_overwritten(tmp_path, tiny_packing):
+    folder, _ = tiny_packing
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "precious.txt").write_text("keep me")
+    proc = _cli("run", str(folder), "--out", str(out))
+    assert proc.returncode == 2 and "exists and is not empty" in proc.stderr
+    assert (out / "precious.txt").read_text() == "keep me"
+
+
+def test_killed_run_is_marked_incomplete_and_its_files_are_readable(tmp_path, tiny_packing):
+    folder, _ = tiny_packing
+    case_dir = tmp_path / "case"
+    case_dir.mkdir()
+    text = (folder / "case.toml").read_text().replace("duration_s = 0.01", "duration_s = 5.0")
+    (case_dir / "case.toml").write_text(text.replace("[injection]", f"[injection]\npacking_dir = \"{folder / 'packing'}\""))
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "coupling.cli", "run", str(case_dir), "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:       # wait for a few snapshots
+            if len(list((out / "snapshots").glob("snap_*.npz"))) >= 3:
+                break
+            time.sleep(0.2)
+        else:
+            pytest.fail("the run wrote no snapshots in 120 s")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "incomplete"
+    ts = read_timeseries(out / "timeseries.csv")
+    assert len(ts["t_s"]) >= 2
+    snaps = list(read_snapshots(out))
+    assert len(snaps) >= 3
+    assert (out / "config.toml").read_text().startswith("# resolved case")
+
+
+@pytest.mark.mpi
+def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing):
+    folder, packing = tiny_packing
+    one, _, case = run_case(tmp_path / "one", tiny_packing, injection={"overpressure_pa": 400.0,
+                                                                       "duration_s": 0.01})
+    case_dir = tmp_path / "case2"
+    case_dir.mkdir()
+    text = (folder / "case.toml").read_text().replace("overpressure_pa = 1000.0", "overpressure_pa = 400.0")
+    (case_dir / "case.toml").write_text(text.replace("[injection]", f"[injection]\npacking_dir = \"{folder / 'packing'}\""))
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    out = tmp_path / "two"
+    proc = subprocess.run(["mpirun", "-np", "2", sys.executable, "-m", "coupling.cli", "run", str(case_dir),
+                           "--out", str(out)], capture_output=True, text=True, errors="replace", env=env,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    two = json.loads((out / "summary.json").read_text())
+    assert two["mpi_ranks"] == 2 and one.summary["mpi_ranks"] == 1
+    assert two["regime"] == one.summary["regime"]
+    # radii within one raster pixel plus 5 %: the ranks sum contact forces in another order
+    for key in ("r_i_m", "r_c_m"):
+        a, b = one.summary[key], two[key]
+        assert abs(a - b) <= 0.05 * a + case.measure.empty_pixel_m, (key, a, b)
+    assert two["n_grains_final"] + two["n_grains_removed"] == two["n_grains_initial"]
