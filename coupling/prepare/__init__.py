@@ -14,7 +14,8 @@ target 2D fraction (eq. 7), write the packing folder. See docs/preparation.md.
 - ``cli``       -- ``heleshaw prepare CASE [--out DIR]``
 """
 
-from coupling.prepare.driver import PreparedPacking, prepare_packing
+from coupling.prepare.driver import PreparedPacking, load_prepared, prepare_packing
 from coupling.prepare.params import CellParams, PackingParams, load_case
 
-__all__ = ["CellParams", "PackingParams", "PreparedPacking", "load_case", "prepare_packing"]
+__all__ = ["CellParams", "PackingParams", "PreparedPacking", "load_case", "load_prepared",
+           "prepare_packing"]

@@ -173,6 +173,18 @@ def _load(folder: Path, summary: dict[str, Any], reused: bool) -> PreparedPackin
                            summary=summary, reused=reused)
 
 
+def load_prepared(folder: str | Path) -> PreparedPacking:
+    """Open an existing packing folder (written by :func:`prepare_packing`) without checking
+    its parameters; a missing or incomplete folder is a UserError."""
+    folder = Path(folder)
+    summary = output.read_summary(folder)
+    missing = [f for f in output.FILES if not (folder / f).is_file()]
+    if summary is None or missing:
+        raise UserError(f"{folder} is not a complete packing folder (missing: "
+                        f"{', '.join(missing) or output.SUMMARY_FILE}); run 'heleshaw prepare' first")
+    return _load(folder, summary, reused=True)
+
+
 def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path, *,
                     nprocs: int = 1, engine: str = "auto", force: bool = False,
                     log=print) -> PreparedPacking:

@@ -9,7 +9,7 @@ import pytest
 
 from coupling.errors import UserError
 from coupling.prepare import kernels
-from coupling.prepare.driver import prepare_packing
+from coupling.prepare.driver import load_prepared, prepare_packing
 from coupling.prepare.params import CellParams, PackingParams
 
 CELL = CellParams(r_in_m=3e-3, r_out_m=0.02, gap_m=1e-3)
@@ -29,8 +29,13 @@ def test_geometric_packing_folder(tmp_path):
     assert kernels.overlaps(res.x_m, res.y_m, res.r_m)[0].size == 0
     with open(tmp_path / "pk" / "summary.json") as fh:
         assert json.load(fh)["n_grains"] == res.x_m.size
-    # the same call again is a reuse; changing the method rebuilds
+    # the same call again is a reuse; the folder can also be opened as it is
     assert prepare_packing(CELL, pk, tmp_path / "pk", log=None).reused
+    opened = load_prepared(tmp_path / "pk")
+    assert np.array_equal(opened.r_m, res.r_m) and opened.summary == res.summary
+    (tmp_path / "pk" / "packing.data").unlink()
+    with pytest.raises(UserError, match="missing: packing.data"):
+        load_prepared(tmp_path / "pk")
 
 
 def test_existing_foreign_folder_is_never_replaced(tmp_path):
