@@ -47,21 +47,30 @@ def parse_overrides(items: list[str]) -> dict[str, dict]:
 
 
 def get_packing(case, comm):
-    """The packing of the case: the given packing_dir (must exist), else prepared/reused."""
-    from mpi4py import MPI
+    """The packing of the case: the given packing_dir (must exist), else prepared or reused.
 
-    from coupling.prepare.driver import prepare_packing
+    Under mpirun the packing must already be prepared (``heleshaw prepare CASE --np N``
+    runs LIGGGHTS ranks of its own): the ranks of the run cannot start another mpirun.
+    """
+    from coupling.prepare.driver import _complete, load_prepared, params_hash, prepare_packing
 
     folder = case.packing_folder()
     result, error = None, None
     if comm.Get_rank() == 0:
         try:
             if case.injection.packing_dir is not None:
-                result = load_packing_dir(folder)
+                if not folder.is_dir():
+                    raise UserError(f"packing not found: {folder} ([injection] packing_dir)")
+                result = load_prepared(folder)
+            elif comm.Get_size() > 1:
+                if _complete(folder, params_hash(case.cell, case.packing)) is None:
+                    raise UserError(f"no up-to-date packing in {folder}: run 'heleshaw prepare {case.folder}' "
+                                    f"(without mpirun) before 'mpirun ... heleshaw run'")
+                result = load_prepared(folder)
             else:
                 result = prepare_packing(case.cell, case.packing, folder, engine="library",
                                          log=lambda m: print(f"[prepare] {m}", file=sys.stderr))
-                result = _Packing(result.x_m, result.y_m, result.r_m, result.summary, folder)
+            result = _Packing(result.x_m, result.y_m, result.r_m, result.summary, result.folder)
         except UserError as exc:
             error = str(exc)
     error = comm.bcast(error, root=0)
@@ -71,22 +80,10 @@ def get_packing(case, comm):
 
 
 class _Packing:
+    """What the run needs of a packing (picklable, to broadcast it to the ranks)."""
+
     def __init__(self, x_m, y_m, r_m, summary, folder):
         self.x_m, self.y_m, self.r_m, self.summary, self.folder = x_m, y_m, r_m, summary, folder
-
-
-def load_packing_dir(folder: Path) -> _Packing:
-    import json
-
-    import numpy as np
-    npz = folder / "packing.npz"
-    if not npz.is_file():
-        raise UserError(f"packing not found: {npz} (run 'heleshaw prepare' or fix [injection] packing_dir)")
-    with np.load(npz) as z:
-        x, y, r = z["x_m"], z["y_m"], z["r_m"]
-    summary_file = folder / "summary.json"
-    summary = json.loads(summary_file.read_text()) if summary_file.is_file() else {}
-    return _Packing(x, y, r, summary, folder)
 
 
 def check_packing_matches(case, packing) -> None:
