@@ -48,7 +48,7 @@ class _Pile:
         self.r: list[float] = []
 
     def col(self, x: float) -> int:
-        return int(x / self.hx) % self.ncol
+        return int(math.floor(x / self.hx)) % self.ncol
 
     def add(self, x: float, y: float, r: float) -> None:
         i = len(self.x)

@@ -107,3 +107,15 @@ def test_single_discs_on_the_floor_and_toppling():
         dx = abs(x[1] - x[0])
         dx = min(dx, 0.01 - dx)
         assert dx >= 1e-3 * (1 - 1e-12)
+
+
+def test_no_overlap_across_the_period_in_a_narrow_box():
+    # a box only 4 d_max wide: most discs see the periodic seam (a wrong column for x < 0
+    # once gave overlaps of 0.99 d here)
+    width = 4 * D_MAX * 1.01
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        d = kernels.draw_diameters(2000, D_MIN, D_MAX, rng)
+        x, y, _ = geometric_deposition(d, width, rng)
+        ov, dsm = kernels.overlaps(x, y, d / 2, period_x_m=width)
+        assert ov.size == 0 or (ov / dsm).max() < 1e-12
