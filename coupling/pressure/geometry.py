@@ -42,37 +42,49 @@ def _half_segment(t: np.ndarray, r: np.ndarray) -> np.ndarray:
 def _stencil_overlaps(ex: np.ndarray, ey: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Overlap areas of discs with the cells of a (k x k) stencil.
 
-    ``ex``, ``ey``: shape (N, k+1), stencil edge coordinates RELATIVE to the disc centres;
-    ``r``: shape (N,). Returns shape (N, k, k) areas indexed [disc, y cell, x cell].
+    ``ex``, ``ey``: shape (N, k+1), stencil edge coordinates RELATIVE to the disc centres,
+    the first edge at or below -r and the last at or above +r; ``r``: shape (N,).
+    Returns shape (N, k, k) areas indexed [disc, y cell, x cell].
 
-    With x, y clipped to [-r, r], the disc area in the quadrant {X <= x, Y <= y} is
-    F(x, y) = H(x) + pi r^2/4 + sign(y) M(x, |y|), where M(x, b) is the integral over
-    X in [-r, x] of min(b, sqrt(r^2 - X^2)). With xm = sqrt(r^2 - b^2),
-        M = pi r^2/4 + b xm - H(xm) + b clip(x, -xm, xm) + [|x| > xm] (H(x) - sign(x) H(xm)).
-    Terms that depend on x alone or on y alone cancel in the mixed second difference over a
-    cell's corners, so only  G = y clip(x, -xm, xm) + sign(y) [|x| > xm] (H(x) - sign(x) H(xm))
-    is formed on the (N, k+1, k+1) corners; every transcendental function is evaluated on the
-    (N, k+1) edge arrays only.
+    Let F(x, y) be the disc area in the quadrant {X <= x, Y <= y} (x, y clipped to [-r, r]);
+    a cell's overlap is the mixed second difference of F over its four corners. On the rim
+    of the stencil F is one-dimensional: F(-r, y) = F(x, -r) = 0, F(x, r) = S(x),
+    F(r, y) = S(y), with S(t) = 2 H(t) + pi r^2 / 2 the area below a chord. Only the
+    (k-1) x (k-1) interior corners need the two-dimensional form
+        F = H(x) + pi r^2/4 + sign(y) M(x, |y|),
+        M = pi r^2/4 + b xm - H(xm) + b clip(x, -xm, xm) + [|x| > xm] (H(x) - sign(x) H(xm)),
+    (M(x, b): integral over X in [-r, x] of min(b, sqrt(r^2 - X^2)); xm = sqrt(r^2 - b^2)),
+    in which every transcendental function is taken on 1D edge arrays. Most grains of
+    diameter ~ h have k = 2: one interior corner.
     """
+    n, kp1 = ex.shape
+    k = kp1 - 1
     rr = r[:, None]
-    x = np.clip(ex, -rr, rr)
-    y = np.clip(ey, -rr, rr)
-    hx = _half_segment(x, rr)                             # (N, kx+1)
-    ya = np.abs(y)
-    xm = np.sqrt(np.maximum((rr - ya) * (rr + ya), 0.0))  # (N, ky+1)
-    hm = _half_segment(xm, rr)
-    X = x[:, None, :]            # x varies along the last axis
-    XM = xm[:, :, None]          # y varies along axis 1
-    G = np.minimum(np.maximum(X, -XM), XM)
-    G *= y[:, :, None]
-    outer = np.abs(X) > XM
-    T = np.sign(x)[:, None, :] * hm[:, :, None]
-    np.subtract(hx[:, None, :], T, out=T)
-    T *= outer
-    T *= np.sign(y)[:, :, None]
-    G += T
+    quarter = 0.25 * math.pi * rr * rr                    # (N, 1)
+    F = np.zeros((n, kp1, kp1))
+    F[:, k, k] = 4.0 * quarter[:, 0]
+    if k > 1:
+        x = np.clip(ex[:, 1:k], -rr, rr)                  # interior edges, (N, k-1)
+        y = np.clip(ey[:, 1:k], -rr, rr)
+        hx = _half_segment(x, rr)
+        hy = _half_segment(y, rr)
+        F[:, k, 1:k] = 2.0 * hx + 2.0 * quarter           # F(x, r) = S(x)
+        F[:, 1:k, k] = 2.0 * hy + 2.0 * quarter           # F(r, y) = S(y)
+        ya = np.abs(y)
+        xm = np.sqrt(np.maximum((rr - ya) * (rr + ya), 0.0))
+        hm = _half_segment(xm, rr)
+        X = x[:, None, :]                                  # x varies along the last axis
+        XM = xm[:, :, None]                                # y along axis 1
+        HM = hm[:, :, None]
+        YA = ya[:, :, None]
+        M = YA * np.minimum(np.maximum(X, -XM), XM)
+        M += np.where(np.abs(X) > XM, hx[:, None, :] - np.sign(X) * HM, 0.0)
+        M += (quarter + ya * xm - hm)[:, :, None]
+        M *= np.sign(y)[:, :, None]
+        M += (hx + quarter)[:, None, :]
+        F[:, 1:k, 1:k] = M
     # Mixed second difference over the cell corners: rows are y edges, columns x edges.
-    D = G[:, :, 1:] - G[:, :, :-1]
+    D = F[:, :, 1:] - F[:, :, :-1]
     A = D[:, 1:, :] - D[:, :-1, :]
     # Cells the disc barely misses come out as +-1e-21 m^2 of cancellation noise; keep areas
     # non-negative (the change is at round-off level, so the area budget still closes).

@@ -97,8 +97,9 @@ class SolverParams:
     Parameters
     ----------
     tol_pa : float
-        Newton stops when the largest pressure update of an iteration is below this [Pa].
-        The update after quadratic convergence is an upper estimate of the remaining error.
+        Newton stops when the estimated pressure error left after an iteration is below this
+        [Pa] (CG error estimate + bounds of the two terms the Jacobian omits, see
+        docs/pressure.md), or when the largest update of an iteration is below it.
     max_newton_iterations : int
         Newton iterations allowed per step before ``NumericalError``.
     linear_rtol : float
@@ -106,9 +107,11 @@ class SolverParams:
     max_linear_iterations : int
         CG iterations allowed per linear solve; beyond, the hierarchy is rebuilt once and the
         solve retried, then ``NumericalError``.
-    amg_rebuild_iterations : int
-        Rebuild the AMG hierarchy before the next solve when a CG solve needed more than this
-        many iterations (the preconditioner drifted too far from the current matrix).
+    amg_rebuild_contraction : float
+        Rebuild the AMG hierarchy before the next solve when a CG solve of 3 or more
+        iterations reduced the residual by less than this factor per iteration on average
+        (a fresh hierarchy gives about 0.1-0.2 here; a worse rate means the preconditioner
+        drifted too far from the current matrix). In (0, 1).
     amg_rebuild_diagonal_change : float
         Rebuild when the mean relative change of the matrix diagonal since the last build
         exceeds this (a global change: time step, overall compaction). Dimensionless.
@@ -131,7 +134,7 @@ class SolverParams:
     max_newton_iterations: int = 30
     linear_rtol: float = 1e-5
     max_linear_iterations: int = 200
-    amg_rebuild_iterations: int = 12
+    amg_rebuild_contraction: float = 0.4
     amg_rebuild_diagonal_change: float = 0.2
     min_cut_fraction: float = 1e-3
     min_inlet_radius_cells: float = 1.0
@@ -140,12 +143,15 @@ class SolverParams:
     rim: str = "open"
 
     def __post_init__(self) -> None:
-        _check_positive(self, "tol_pa", "linear_rtol", "amg_rebuild_diagonal_change",
+        _check_positive(self, "tol_pa", "linear_rtol", "amg_rebuild_contraction", "amg_rebuild_diagonal_change",
                         "min_cut_fraction", "min_inlet_radius_cells", "max_solid_fraction_2d")
-        for name in ("max_newton_iterations", "max_linear_iterations", "amg_rebuild_iterations"):
+        for name in ("max_newton_iterations", "max_linear_iterations"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise InvalidInputError(f"SolverParams: {name} must be an integer >= 1, got {v!r}")
+        if self.amg_rebuild_contraction >= 1.0:
+            raise InvalidInputError(
+                f"SolverParams: amg_rebuild_contraction must be < 1, got {self.amg_rebuild_contraction!r}")
         if self.linear_rtol >= 1.0:
             raise InvalidInputError(f"SolverParams: linear_rtol must be < 1, got {self.linear_rtol!r}")
         if self.min_cut_fraction >= 0.5:

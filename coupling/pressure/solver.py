@@ -68,7 +68,9 @@ class SolveStats:
     ``newton_iterations``; ``linear_iterations`` (CG iterations of each Newton iteration);
     ``hierarchy_rebuilt`` (an AMG setup happened in this solve); ``hierarchy_builds`` (total
     since construction); ``max_update_pa`` (largest pressure change of the last Newton
-    iteration: the convergence measure, compared with ``SolverParams.tol_pa``);
+    iteration); ``error_estimate_pa`` (estimated pressure error left after the last Newton
+    iteration: CG error + sqrt curvature + lagged advection; Newton stops when this or the
+    update is below ``SolverParams.tol_pa``);
     ``residual`` (final nonlinear residual, 2-norm relative to the norm of the storage and
     boundary terms); ``setup_time_s`` (AMG setups), ``solve_time_s`` (whole call);
     ``flux`` (GasFlux of the new pressure); ``gas_storage_rate_m3_s`` (rate of change of the
@@ -83,6 +85,7 @@ class SolveStats:
     hierarchy_rebuilt: bool = False
     hierarchy_builds: int = 0
     max_update_pa: float = math.nan
+    error_estimate_pa: float = math.nan
     residual: float = math.nan
     setup_time_s: float = 0.0
     solve_time_s: float = 0.0
@@ -171,6 +174,7 @@ class PressureSolver:
         self._rebuild_next = True
         self._builds = 0
         self._last_solid_fraction = None
+        self._last_phi = None
         # Last step's (input pressure, output pressure, dt) on the active cells, for the
         # extrapolated Newton start when the caller chains steps.
         self._history = None
@@ -444,8 +448,8 @@ class PressureSolver:
     def _linear_solve(self, J, b, stats, to_pa):
         """Solve J x = b (x a correction of Q = P^2); ``to_pa`` converts x to Pa (1/(2P)).
 
-        Returns (x, iterations, tiny): ``tiny`` when the first CG iterate already changes the
-        pressure by less than tol_pa/4 (the caller then takes the Newton iteration as converged).
+        Returns (x, iterations, tiny, error estimate [Pa]): ``tiny`` when the first CG iterate
+        already changes the pressure by less than tol_pa/4 (the Newton iteration has converged).
         """
         sp_ = self.solver_params
         diag = J.diagonal()
@@ -468,12 +472,12 @@ class PressureSolver:
                 # the Galerkin products of the matrix the hierarchy was built from.
                 self._ml.levels[0].A = J
                 fresh = False
-            x, its, ok, rel, tiny = _pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
-                                         to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
+            x, its, ok, rel, tiny, err = _pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
+                                              to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
             if ok and np.all(np.isfinite(x)):
-                if its > sp_.amg_rebuild_iterations:
+                if its >= 3 and rel ** (1.0 / its) > sp_.amg_rebuild_contraction:
                     self._rebuild_next = True
-                return x, its, tiny
+                return x, its, tiny, err
             if fresh or attempt == 1:
                 raise NumericalError(
                     f"pressure solver: CG+AMG did not reach rtol={sp_.linear_rtol} in "
@@ -490,7 +494,13 @@ class PressureSolver:
         h2 = self.grid.cell_area_m2
         stats = SolveStats(kind=kind)
         phi_new, kappa = self._coefficients(rho_new)
-        phi_old, _ = self._coefficients(rho_old)
+        if rho_old is rho_new:
+            phi_old = phi_new
+        elif rho_old is self._last_solid_fraction and self._last_phi is not None:
+            phi_old = self._last_phi                  # computed by the previous call
+        else:
+            phi_old, _ = self._coefficients(rho_old)
+        self._last_phi = phi_new
         data_K, g, cut_T = self._diffusion(kappa)
         K = self._matrix(data_K)
         P_old_act = P_start_full.ravel()[act]
@@ -501,10 +511,14 @@ class PressureSolver:
         else:
             mcoef = h2 * phi_new.ravel()[act] / dt
             store_old = h2 * phi_old.ravel()[act] * P_old_act / dt
+        cfl = 0.0
         if moving:
             data_C, c_adv, cut_adv = self._advection(phi_new, ux, uy)
             C = self._matrix(data_C)
             adv_diag = data_C[self._slot_diag]
+            if dt is not None:
+                # outflow / storage coefficient = |u| dt / h per cell; x2 for the inflow side
+                cfl = 2.0 * float(np.max(adv_diag / mcoef))
         else:
             cut_adv = None
         P = P_old_act.copy() if guess is None else guess.copy()
@@ -528,7 +542,7 @@ class PressureSolver:
             data = data_K.copy()
             data[self._slot_diag] += jd
             J = self._matrix(data)
-            dQ, its, tiny = self._linear_solve(J, -R, stats, 0.5 / P)
+            dQ, its, tiny, lin_err = self._linear_solve(J, -R, stats, 0.5 / P)
             stats.linear_iterations.append(its)
             Qn = Q + dQ
             lam = 1.0
@@ -543,10 +557,19 @@ class PressureSolver:
             upd = float(np.max(np.abs(Pn - P)))
             if not math.isfinite(upd):
                 raise NumericalError(f"pressure solver ({kind}): the pressure became non-finite at Newton iteration {it}")
+            # A-posteriori estimate of the error left after this update [Pa]: CG error, plus the
+            # two effects the Jacobian leaves out, both bounded through the discrete maximum
+            # principle by the storage diagonal: the curvature of P = sqrt(Q) (<= dP^2 / 2P)
+            # and the lagged advective coupling (<= CFL number x dP).
+            dP = float(np.max(np.abs(Pn - P)))
+            est = lin_err
+            if dt is not None:
+                est += dP * dP / (2.0 * float(np.min(Pn))) + cfl * dP
             Q, P = Qn, Pn
             stats.newton_iterations = it
             stats.max_update_pa = upd
-            if (upd <= sp_.tol_pa or tiny) and lam == 1.0:
+            stats.error_estimate_pa = est
+            if (upd <= sp_.tol_pa or tiny or est <= sp_.tol_pa) and lam == 1.0:
                 converged = True
                 break
         if not converged:
@@ -590,21 +613,22 @@ def _build_hierarchy(A):
 
     ``weighting='local'`` bounds the spectral radius of D^-1 A locally instead of estimating
     it with Arnoldi (dense BLAS); a coarse level of at most 100 unknowns keeps the dense
-    coarse solve trivial; one symmetric Gauss-Seidel sweep before and after keeps the
-    V-cycle symmetric (a valid CG preconditioner).
+    coarse solve trivial; a forward Gauss-Seidel sweep before and a backward one after keep
+    the V-cycle symmetric (a valid CG preconditioner) at half the cost of symmetric sweeps.
     """
-    smoother = ("gauss_seidel", {"sweep": "symmetric"})
+    pre = ("gauss_seidel", {"sweep": "forward"})
+    post = ("gauss_seidel", {"sweep": "backward"})
     ml = pyamg.smoothed_aggregation_solver(
         A, symmetry="symmetric", max_coarse=100,
         smooth=("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"}),
-        presmoother=smoother, postsmoother=smoother, improve_candidates=None)
+        presmoother=pre, postsmoother=post, improve_candidates=None)
     # Coarse operators come out as BSR with 1x1 blocks; CSR relaxes and multiplies twice as fast.
     for level in ml.levels:
         level.A = level.A.tocsr()
         if hasattr(level, "P"):
             level.P = level.P.tocsr()
             level.R = level.R.tocsr()
-    pyamg.relaxation.smoothing.change_smoothers(ml, smoother, smoother)
+    pyamg.relaxation.smoothing.change_smoothers(ml, pre, post)
     return ml
 
 
@@ -628,40 +652,45 @@ def _pcg(A, b, ml, rtol, maxiter, to_pa, step_tol_pa, first_tol_pa):
     """CG on A x = b preconditioned by one symmetric V-cycle of ``ml``; x0 = 0.
 
     Stops when ||b - A x|| <= rtol ||b||, or when a CG step changes x by less than
-    ``step_tol_pa`` everywhere (in Pa, through ``to_pa``): the remaining error is then a small
-    multiple of that (the V-cycle contracts the error ~5-10x per iteration). If already the
-    FIRST iterate is below ``first_tol_pa`` everywhere, returns at once with ``tiny=True``.
+    ``step_tol_pa`` everywhere (in Pa, through ``to_pa``). If already the FIRST iterate is
+    below ``first_tol_pa`` everywhere, returns at once with ``tiny=True``.
 
-    Returns (x, iterations, converged, final relative residual, tiny).
+    Returns (x, iterations, converged, final relative residual, tiny, error estimate [Pa]):
+    the estimate is the last step size times q/(1-q), q the observed contraction of the step
+    sizes (0.5 when only one step was taken), capped at 0.9.
     """
     x = np.zeros_like(b)
     bnorm = math.sqrt(_dot(b, b))
     if bnorm == 0.0:
-        return x, 0, True, 0.0, True
+        return x, 0, True, 0.0, True, 0.0
     r = b.copy()
     z = np.zeros_like(b)
     _vcycle(ml, 0, z, r)
     p = z.copy()
     rz = _dot(r, z)
     rel = 1.0
+    prev = math.inf
     for k in range(1, maxiter + 1):
         Ap = A @ p
         pAp = _dot(p, Ap)
         if not (pAp > 0.0):
-            return x, k, False, rel, False
+            return x, k, False, rel, False, math.inf
         alpha = rz / pAp
         x += alpha * p
         r -= alpha * Ap
         rel = math.sqrt(_dot(r, r)) / bnorm
         inc = abs(alpha) * float(np.max(np.abs(p) * to_pa))
+        q = min(inc / prev, 0.9) if k > 1 else 0.5
+        err = inc * q / (1.0 - q)
         if k == 1 and inc <= first_tol_pa:
-            return x, k, True, rel, True
+            return x, k, True, rel, True, err
         if rel <= rtol or inc <= step_tol_pa:
-            return x, k, True, rel, False
+            return x, k, True, rel, False, err
+        prev = inc
         z = np.zeros_like(b)
         _vcycle(ml, 0, z, r)
         rz_new = _dot(r, z)
         p *= rz_new / rz
         p += z
         rz = rz_new
-    return x, maxiter, False, rel, False
+    return x, maxiter, False, rel, False, math.inf

@@ -78,7 +78,7 @@ def test_transient_reaches_the_steady_state_at_high_overpressure():
     P_steady = solver.steady(rho)
     zero = np.zeros(grid.shape)
     P = solver.step(solver.initial_pressure(), rho, zero, zero, 1e6)
-    assert solver.stats.newton_iterations >= 3          # genuinely nonlinear
+    assert solver.stats.newton_iterations >= 2          # genuinely nonlinear
     act = solver.geometry.active
     assert np.max(np.abs(P - P_steady)[act]) < 1e-4 * params.overpressure_pa
 

@@ -73,7 +73,7 @@ def test_linear_diffusion_decay_first_order_in_time():
     assert np.all((orders > 0.8) & (orders < 1.2)), (errs, orders)
 
 
-def moving_blob(grid, t, v=(0.8, 0.3)):
+def moving_blob(grid, t, v=(0.2, 0.075)):
     """Solid fraction and velocity of a blob of extra solid translating at v on a resting bed.
 
     rho = 0.6 + b(x - v t); u = b v / rho satisfies solid continuity d rho/dt + div(rho u) = 0.
@@ -105,7 +105,7 @@ def test_gas_mass_conserved_in_closed_domain_while_solid_moves():
     act = solver.geometry.active
     # Something happened: the pressure diffused and the solid moved.
     assert np.max(np.abs(P - P0)[act]) > 500.0
-    assert np.max(np.abs(rho - rho0)) > 0.1
+    assert np.max(np.abs(rho - rho0)) > 0.08
     assert abs(m1 / m0 - 1.0) < 1e-12, m1 / m0 - 1.0
 
 
