@@ -35,8 +35,7 @@ from coupling.io.vtk import permeability_factor  # noqa: E402
 from coupling.measure import MeasureFields  # noqa: E402
 
 PRESSURE_CMAP = LinearSegmentedColormap.from_list("green_red", ["#1a9e1a", "#f0e020", "#e01010"])
-PERM_CMAP = plt.get_cmap("jet").copy()
-PERM_CMAP.set_over("black")
+PERM_CMAP = plt.get_cmap("jet").with_extremes(over="black")
 PERM_MAX = float(permeability_factor(np.array(0.5)))     # rho_2D = 0.5 -> 2.67
 
 

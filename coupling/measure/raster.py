@@ -49,19 +49,22 @@ def check_grains(x_m, y_m, r_m, *, what: str = "packing") -> tuple[np.ndarray, n
 
 
 def check_covered(grid: CellGrid, x: np.ndarray, y: np.ndarray, r: np.ndarray, *, what: str = "packing") -> None:
-    """Refuse grains lying off the grid: the raster would silently lose their area."""
+    """Refuse grains the grid does not cover (centre off the grid) or absurd radii.
+
+    A grain whose centre is on the grid but that sticks out over its edge (possible only
+    for grains crossing the rim, about to be removed) is accepted: the area it has off the
+    grid lies outside the cell and is dropped.
+    """
     hw = grid.half_width_m
-    off = (np.abs(x) - r < -hw) | (np.abs(x) + r > hw) | (np.abs(y) - r < -hw) | (np.abs(y) + r > hw)
-    # A grain may stick out of the grid only if it is already beyond the rim (about to be
-    # removed); a grain inside the rim but off the grid means the grid does not cover the cell.
-    inside_rim = np.hypot(x, y) <= grid.r_out_m
-    bad = off & inside_rim
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
+    off = (np.abs(x) > hw) | (np.abs(y) > hw)
+    if off.any():
+        k = int(np.flatnonzero(off)[0])
         raise UserError(
-            f"{what}: the grid (half width {hw:.6g} m, r_out {grid.r_out_m:.6g} m) does not cover the cell: "
-            f"{int(bad.sum())} grain(s) inside the rim reach off the grid, e.g. at ({x[k]:.6g}, {y[k]:.6g}) m "
-            f"radius {r[k]:.3g} m (units not metres?)")
+            f"{what}: the grid (half width {hw:.6g} m, r_out {grid.r_out_m:.6g} m) does not cover the grains: "
+            f"{int(off.sum())} grain centre(s) lie off it, e.g. ({x[k]:.6g}, {y[k]:.6g}) m (units not metres?)")
+    if r.max() > 0.25 * grid.r_out_m:
+        raise UserError(f"{what}: a grain radius of {r.max():.6g} m is over a quarter of the rim radius "
+                        f"{grid.r_out_m:.6g} m; the grid does not cover the cell at grain scale (units not metres?)")
 
 
 def _signed_quadrant_area(dx: np.ndarray, dy: np.ndarray, R: np.ndarray) -> np.ndarray:

@@ -1,0 +1,150 @@
+"""Run-folder I/O: snapshots, VTK + pvd, timeseries.csv, atomic JSON, figures, analyze/plot CLI."""
+
+import json
+import math
+import os
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import meshio
+import numpy as np
+import pytest
+
+from coupling.errors import UserError
+from coupling.grid import CellGrid
+from coupling.io import (TimeseriesWriter, read_snapshot, read_snapshots, read_timeseries, write_json_atomic,
+                         write_snapshot, write_vtk)
+from coupling.io.atomic import atomic_path
+from coupling.io.snapshots import snapshot_path
+
+
+def small_snapshot(n=5, seed=0, t=0.0):
+    rng = np.random.default_rng(seed)
+    g = CellGrid(r_in_m=3e-3, r_out_m=20e-3, h_m=2e-3)
+    ang = rng.uniform(0, 2 * np.pi, n)
+    rad = rng.uniform(5e-3, 15e-3, n)
+    return dict(t_s=t, x_m=rad * np.cos(ang), y_m=rad * np.sin(ang), r_m=np.full(n, 0.5e-3),
+                vx_m_s=rng.normal(size=n), vy_m_s=rng.normal(size=n), id=np.arange(n),
+                r_in_m=3e-3, r_out_m=20e-3, h_m=2e-3, pressure_pa=np.full(g.shape, 101325.0),
+                solid_fraction_2d=rng.uniform(0, 0.8, g.shape), sliding=rng.integers(0, 2, n))
+
+
+def test_snapshot_roundtrip(tmp_path):
+    s0 = small_snapshot()
+    write_snapshot(tmp_path, 0, **s0)
+    write_snapshot(tmp_path, 7, **small_snapshot(seed=1, t=0.5))
+    snaps = list(read_snapshots(tmp_path))
+    assert [s.index for s in snaps] == [0, 7]
+    s = snaps[0]
+    for k, v in s0.items():
+        assert np.array_equal(np.asarray(getattr(s, k)), np.asarray(v)), k
+    assert s.grid.shape == s0["pressure_pa"].shape
+    assert s.p_par_pa is None and s.get("p_par_pa", 3) == 3
+    assert snaps[1].t_s == 0.5
+    # no temporary files left behind
+    assert sorted(p.name for p in (tmp_path / "snapshots").iterdir()) == ["snap_000000.npz", "snap_000007.npz"]
+
+
+def test_snapshot_bad_input(tmp_path):
+    s = small_snapshot()
+    with pytest.raises(UserError, match="missing key"):
+        write_snapshot(tmp_path, 0, **{k: v for k, v in s.items() if k != "id"})
+    with pytest.raises(UserError, match="unknown key"):
+        write_snapshot(tmp_path, 0, **s, pressure=1.0)
+    with pytest.raises(UserError, match="grid"):
+        write_snapshot(tmp_path, 0, **(s | {"pressure_pa": np.zeros((3, 3))}))
+    with pytest.raises(UserError, match="expected"):
+        write_snapshot(tmp_path, 0, **(s | {"r_m": np.ones(2)}))
+    with pytest.raises(UserError, match="no snapshots"):
+        list(read_snapshots(tmp_path / "nothing"))
+    (tmp_path / "snapshots").mkdir(exist_ok=True)
+    (tmp_path / "snapshots" / "snap_000001.npz").write_bytes(b"garbage")
+    with pytest.raises(UserError, match="unreadable"):
+        read_snapshot(tmp_path / "snapshots" / "snap_000001.npz")
+
+
+def test_atomic_write_leaves_old_file_on_failure(tmp_path):
+    p = tmp_path / "x.json"
+    write_json_atomic(p, {"a": 1.0, "b": float("nan")})
+    assert json.loads(p.read_text()) == {"a": 1.0, "b": None}
+    with pytest.raises(RuntimeError):
+        with atomic_path(p) as tmp:
+            tmp.write_text("{half")
+            raise RuntimeError("killed")
+    assert json.loads(p.read_text())["a"] == 1.0
+    assert [q.name for q in tmp_path.iterdir()] == ["x.json"]
+
+
+def test_timeseries_units_and_torn_line(tmp_path):
+    p = tmp_path / "timeseries.csv"
+    w = TimeseriesWriter(p, ["t_s", "r_i_m", "A_i_m2", "regime"], units={"regime": "1"})
+    w.append({"t_s": 0.0, "r_i_m": 0.003, "A_i_m2": 0.0, "regime": 1})
+    w.append({"t_s": 0.01, "r_i_m": float("nan"), "regime": 2})
+    assert p.read_text().splitlines()[0] == "t_s [s],r_i_m [m],A_i_m2 [m^2],regime [1]"
+    with open(p, "a") as f:
+        f.write("0.02,0.00")                         # a torn last line
+    d = read_timeseries(p)
+    assert d["_units"]["A_i_m2"] == "m^2"
+    assert np.array_equal(d["regime"], [1, 2]) and math.isnan(d["r_i_m"][1]) and math.isnan(d["A_i_m2"][1])
+    with pytest.raises(UserError, match="unit"):
+        TimeseriesWriter(tmp_path / "b.csv", ["t_s", "weird"])
+    with pytest.raises(UserError, match="unknown column"):
+        w.append({"nope": 1})
+
+
+def test_vtk_and_pvd(tmp_path):
+    for i, t in enumerate((0.0, 0.01, 0.02)):
+        write_snapshot(tmp_path, i, **small_snapshot(seed=i, t=t), p_par_pa=np.ones(5), friction_N=np.zeros(5))
+    for s in read_snapshots(tmp_path):
+        write_vtk(tmp_path, s)
+    write_vtk(tmp_path, next(read_snapshots(tmp_path)))   # rewriting one entry keeps one entry
+    g = meshio.read(tmp_path / "vtk" / "grains_000001.vtu")
+    s1 = read_snapshot(snapshot_path(tmp_path, 1))
+    assert np.allclose(g.points[:, 0], s1.x_m) and np.allclose(g.point_data["radius_m"], s1.r_m)
+    assert g.point_data["velocity_m_s"].shape == (5, 3) and "p_par_pa" in g.point_data
+    f = meshio.read(tmp_path / "vtk" / "fields_000001.vtu")
+    rho = f.cell_data["solid_fraction_2d"][0]
+    assert np.allclose(rho, s1.solid_fraction_2d.ravel())
+    # cell (j, i) of the field is the quad whose centre is (xc[i], yc[j])
+    q = f.cells_dict["quad"]
+    centre = f.points[q].mean(axis=1)
+    grid = s1.grid
+    X, Y = grid.centres()
+    assert np.allclose(centre[:, 0], X.ravel()) and np.allclose(centre[:, 1], Y.ravel())
+    for name in ("grains.pvd", "fields.pvd"):
+        ds = list(ET.parse(tmp_path / "vtk" / name).getroot().iter("DataSet"))
+        assert [float(d.get("timestep")) for d in ds] == [0.0, 0.01, 0.02]
+        assert all((tmp_path / "vtk" / d.get("file")).is_file() for d in ds)
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    from coupling.io.demo import write_demo_run
+    return write_demo_run(tmp_path_factory.mktemp("run") / "demo")
+
+
+def test_analyze_cli_and_thresholds(demo_run, capsys):
+    from coupling.cli import main
+    assert main(["analyze", str(demo_run), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["regime"] == 4 and s["t_breakthrough_s"] == pytest.approx(0.12)
+    d = read_timeseries(demo_run / "analysis" / "measures.csv")
+    assert list(d["regime"]) == [1, 2, 2, 2, 3, 3, 4]
+    a_c = d["A_c_m2"][3]
+    assert main(["analyze", str(demo_run), "--set", "compaction_rel=0.08", "--out", str(demo_run / "strict")]) == 0
+    assert read_timeseries(demo_run / "strict" / "measures.csv")["A_c_m2"][3] < a_c
+    assert main(["analyze", str(demo_run), "--set", "compaction_rel=-1"]) == 2
+    assert main(["analyze", str(demo_run / "missing")]) == 2
+    assert "no such run folder" in capsys.readouterr().err
+
+
+def test_plot_cli_writes_figures(demo_run):
+    from coupling.cli import main
+    assert main(["plot", str(demo_run)]) == 0
+    names = sorted(p.name for p in (demo_run / "figures").iterdir())
+    assert names == ["fig08_pressure.png", "fig09_permeability.png", "fig10_areas.png", "fig12_radii.png",
+                     "fig13_radii.png", "fig17_areas.png"]
+    import matplotlib.image as mpimg
+    for n in names:
+        img = mpimg.imread(demo_run / "figures" / n)
+        assert img.shape[0] > 300 and img.std() > 0.05, n     # not blank
