@@ -152,10 +152,16 @@ class PressureSolver:
             self._cuts.append((geo.inlet_faces, params.p_inlet_pa))
         if sp_.rim == "open":
             self._cuts.append((geo.rim_faces, params.p_atm_pa))
-        self._face_cells_a = geo.cell_of_unknown[geo.faces_a]
-        self._face_cells_b = geo.cell_of_unknown[geo.faces_b]
-        self._n_xfaces = int(np.count_nonzero(geo.faces_axis == 0))
-        assert np.all(geo.faces_axis[:self._n_xfaces] == 0)
+        # Interior faces as masks of the whole-grid face arrays; flatnonzero order is the order
+        # of geo.faces_a/faces_b (x faces first, row-major), so lists and arrays correspond.
+        act2 = geo.active
+        xm_ = act2[:, :-1] & act2[:, 1:]
+        ym_ = act2[:-1, :] & act2[1:, :]
+        self._xmask = xm_.astype(float)
+        self._ymask = ym_.astype(float)
+        self._xflat = np.flatnonzero(xm_)
+        self._yflat = np.flatnonzero(ym_)
+        assert self._xflat.size + self._yflat.size == geo.faces_a.size
         # Fixed CSR pattern of the m x m matrices: diagonal + both entries of each interior face.
         fa, fb = geo.faces_a, geo.faces_b
         rows = np.concatenate([np.arange(m), fa, fb])
@@ -165,6 +171,7 @@ class PressureSolver:
         slot = np.empty(rows.size, dtype=np.int64)
         slot[tag.data.astype(np.int64) - 1] = np.arange(rows.size)
         self._indptr, self._indices = tag.indptr.copy(), tag.indices.copy()
+        self._gather = np.argsort(slot)      # CSR position -> entry in (diag, ab, ba)
         self._slot_diag = slot[:m]
         self._slot_ab = slot[m:m + fa.size]
         self._slot_ba = slot[m + fa.size:]
@@ -349,11 +356,17 @@ class PressureSolver:
         geo = self.geometry
         mu = self.params.viscosity_pa_s
         k = kappa.ravel()[geo.cell_of_unknown]
-        ka, kb = k[geo.faces_a], k[geo.faces_b]
         # Kirchhoff flux kappa/(2 mu) (Q_b - Q_a) per unit depth: face length h / distance h = 1;
-        # harmonic mean of kappa for fluxes in series.
-        T = ka * kb / ((ka + kb) * mu)
-        diag = np.bincount(geo.faces_a, T, self._m) + np.bincount(geo.faces_b, T, self._m)
+        # harmonic mean of kappa for fluxes in series. Formed on whole-grid face arrays
+        # (contiguous, fast), masked to the faces between two active cells.
+        kx0, kx1 = kappa[:, :-1], kappa[:, 1:]
+        Tx = kx0 * kx1 / ((kx0 + kx1) * mu)
+        Tx *= self._xmask
+        ky0, ky1 = kappa[:-1, :], kappa[1:, :]
+        Ty = ky0 * ky1 / ((ky0 + ky1) * mu)
+        Ty *= self._ymask
+        T = np.concatenate((Tx.ravel()[self._xflat], Ty.ravel()[self._yflat]))
+        diag = self._face_sum(Tx, Tx, Ty, Ty)
         g = np.zeros(self._m)
         cut_T = []
         for cf, p_b in self._cuts:
@@ -361,11 +374,22 @@ class PressureSolver:
             diag += np.bincount(cf.unknown, Tb, self._m)
             g += np.bincount(cf.unknown, Tb * p_b * p_b, self._m)
             cut_T.append(Tb)
-        data = np.empty(self._indices.size)
-        data[self._slot_diag] = diag
-        data[self._slot_ab] = -T
-        data[self._slot_ba] = -T
-        return data, g, cut_T
+        return self._assemble(diag, -T, -T), g, cut_T
+
+    def _assemble(self, diag, ab, ba):
+        """CSR data from the diagonal and the (a, b) and (b, a) entries of the interior faces."""
+        return np.concatenate((diag, ab, ba))[self._gather]
+
+    def _face_sum(self, xa, xb, ya, yb):
+        """Per active cell: sum of x-face values where it is the left cell (xa) or the right
+        cell (xb), and likewise for y faces; arrays of face shape (n, n-1) and (n-1, n)."""
+        n = self.grid.n
+        d = np.zeros((n, n))
+        d[:, :-1] += xa
+        d[:, 1:] += xb
+        d[:-1, :] += ya
+        d[1:, :] += yb
+        return d.ravel()[self.geometry.cell_of_unknown]
 
     def _matrix(self, data):
         return sp.csr_matrix((data, self._indices, self._indptr), shape=(self._m, self._m))
@@ -382,14 +406,17 @@ class PressureSolver:
         geo = self.geometry
         h = self.grid.h_m
         uxf, uyf, phif = ux.ravel(), uy.ravel(), phi.ravel()
-        ca, cb, nx = self._face_cells_a, self._face_cells_b, self._n_xfaces
-        un = np.empty(ca.size)
-        un[:nx] = uxf[ca[:nx]] + uxf[cb[:nx]]
-        un[nx:] = uyf[ca[nx:]] + uyf[cb[nx:]]
-        un *= 0.5 * h
-        fwd = np.maximum(un, 0.0) * phif[ca]       # carried from a to b
-        bwd = np.maximum(-un, 0.0) * phif[cb]      # carried from b to a
-        diag = np.bincount(geo.faces_a, fwd, self._m) + np.bincount(geo.faces_b, bwd, self._m)
+        ufx = (ux[:, :-1] + ux[:, 1:]) * (0.5 * h)           # +x velocity on x faces, times h
+        ufx *= self._xmask
+        ufy = (uy[:-1, :] + uy[1:, :]) * (0.5 * h)
+        ufy *= self._ymask
+        fwdx = np.maximum(ufx, 0.0) * phi[:, :-1]            # carried from a to b (+x)
+        bwdx = np.maximum(-ufx, 0.0) * phi[:, 1:]            # carried from b to a
+        fwdy = np.maximum(ufy, 0.0) * phi[:-1, :]
+        bwdy = np.maximum(-ufy, 0.0) * phi[1:, :]
+        fwd = np.concatenate((fwdx.ravel()[self._xflat], fwdy.ravel()[self._yflat]))
+        bwd = np.concatenate((bwdx.ravel()[self._xflat], bwdy.ravel()[self._yflat]))
+        diag = self._face_sum(fwdx, bwdx, fwdy, bwdy)
         c = np.zeros(self._m)
         cut = []
         for cf, p_b in self._cuts:
@@ -400,11 +427,7 @@ class PressureSolver:
             diag += np.bincount(cf.unknown, coef, self._m)
             c += np.bincount(cf.unknown, const, self._m)
             cut.append((coef, const))
-        data = np.empty(self._indices.size)
-        data[self._slot_diag] = diag
-        data[self._slot_ab] = -bwd
-        data[self._slot_ba] = -fwd
-        return data, c, cut
+        return self._assemble(diag, -bwd, -fwd), c, cut
 
     def _full(self, P_act):
         """Full-grid pressure: active values, boundary pressure in inactive cells."""
