@@ -8,7 +8,7 @@ A. Solver cost versus grid size at the paper's resolution (h = 1 mm; the cell ra
    phases: "switch-on" (the first intervals after the inlet opens, a fast pressure front) and
    "developed" (starting from the steady state). Mean wall and CPU time per interval, Newton
    and CG iterations, AMG rebuilds; fitted growth exponent time ~ N^p.
-B. Exchange cost versus grain count (1e4 ... 2e5 grains on the full-scale 452 x 452 grid):
+B. Exchange cost versus grain count (1e4 ... 2e5 grains on a 524 x 524 grid of 1 mm cells):
    exact overlaps, deposit and drag; fitted exponent.
 C. One coupling interval at full scale (452 x 452 cells, ~150 000 grains): overlaps + deposit +
    pressure step + drag, against the DEM time of the interval (20 steps x 150 000 grains at
@@ -147,8 +147,9 @@ def part_a(radii, steps, sparams):
 
 
 def part_b(counts):
-    print("\nB. Grain/grid exchange versus grain count (452 x 452 grid, h = 1 mm)")
-    grid = CellGrid(r_in_m=R_IN, r_out_m=0.225, h_m=H)
+    print("\nB. Grain/grid exchange versus grain count (h = 1 mm; 524 x 524 grid, r_out = 0.26 m, so "
+          "that 2e5 grains at solid fraction 0.75 fit)")
+    grid = CellGrid(r_in_m=R_IN, r_out_m=0.26, h_m=H)
     hdr = f"{'grains':>7} | {'overlaps s':>10} {'deposit s':>9} {'drag s':>7} {'total s':>8} {'total cpu s':>11} | {'area error':>10}"
     print(hdr)
     print("-" * len(hdr))

@@ -173,8 +173,6 @@ class PressureSolver:
         self._indptr, self._indices = tag.indptr.copy(), tag.indices.copy()
         self._gather = np.argsort(slot)      # CSR position -> entry in (diag, ab, ba)
         self._slot_diag = slot[:m]
-        self._slot_ab = slot[m:m + fa.size]
-        self._slot_ba = slot[m + fa.size:]
         # AMG state.
         self._ml = None
         self._ml_diag = None
