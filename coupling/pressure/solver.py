@@ -344,7 +344,10 @@ class PressureSolver:
     # ------------------------------------------------------------------ discretisation
     def _coefficients(self, rho2d):
         """Porosity and permeability [m^2] per cell (full grid) from the 2D solid fraction."""
-        rho3 = (2.0 / 3.0) * (rho2d / self._frac)    # solid fraction of the bed part of the cell
+        # Solid fraction of the bed part of the cell (cells cut by a circle), capped at
+        # max_solid_fraction_2d so that a field that is NOT zero in the hole part of a cut cell
+        # (e.g. a uniform field given by hand) cannot yield phi <= 0 or kappa <= 0.
+        rho3 = (2.0 / 3.0) * np.minimum(rho2d / self._frac, self.solver_params.max_solid_fraction_2d)
         phi = 1.0 - rho3
         kappa = carman_kozeny(rho3, self.params.bead_radius_m, self.params.rho_min_3d)
         return phi, kappa

@@ -114,3 +114,16 @@ def test_returned_field_holds_boundary_pressures():
     assert np.all(P[geo.outside] == params.p_atm_pa)
     act = geo.active
     assert np.all((P[act] > params.p_atm_pa) & (P[act] < params.p_inlet_pa))   # maximum principle
+
+
+def test_hand_made_uniform_field_is_safe_in_cut_cells():
+    # rho = 0.9 in EVERY cell, also in the hole part of the cut cells (not what deposit gives):
+    # the capped effective fraction keeps phi and kappa positive; the solution stays bounded.
+    params = GasParams(overpressure_pa=2000.0)
+    grid = CellGrid(r_in_m=R_IN, r_out_m=R_OUT, h_m=R_OUT / 20)
+    solver = PressureSolver(grid, params)
+    with np.errstate(all="raise"):
+        P = solver.steady(np.full(grid.shape, 0.9))
+        P = solver.step(P, np.full(grid.shape, 0.9), np.zeros(grid.shape), np.zeros(grid.shape), 1e-3)
+    act = solver.geometry.active
+    assert np.all(np.isfinite(P)) and np.all((P[act] > params.p_atm_pa) & (P[act] < params.p_inlet_pa))
