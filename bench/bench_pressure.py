@@ -13,6 +13,8 @@ B. Exchange cost versus grain count (1e4 ... 2e5 grains on a 524 x 524 grid of 1
 C. One coupling interval at full scale (452 x 452 cells, ~150 000 grains): overlaps + deposit +
    pressure step + drag, against the DEM time of the interval (20 steps x 150 000 grains at
    8.4 M grain-steps/s = 0.36 s, DESIGN.md).
+D. Accuracy of the steady radial flow at the paper's cell (r_in = 3 mm, r_out = 0.225 m) for
+   h = 1 and 0.5 mm: what the circle representation costs at the production resolution.
 
 Grains: a jittered square lattice of discs, mean diameter 1 mm (diameters 0.85-1.15 mm), 2D
 solid fraction about 0.75, moving radially outwards at 1 cm/s near the inlet (decaying over
@@ -204,12 +206,37 @@ def part_c(steps, sparams):
           f"{first['solve_w'] + first['exch_w']:.3f} s wall")
 
 
+def part_d():
+    print("\nD. Accuracy at the paper's cell: steady radial flow in a uniform bed (rho_2d = 0.75), 2 kPa")
+    from coupling.pressure import permeability_from_solid_fraction_2d
+    from coupling.pressure.geometry import domain_area_fraction
+    prm = GasParams(overpressure_pa=2000.0)
+    hdr = f"{'h mm':>5} | {'max err/dP':>10} {'rms err/dP':>10} | {'flow err in':>11} {'flow err out':>12} | {'P(r_out/2)-Patm':>15} {'exact':>8}"
+    print(hdr)
+    print("-" * len(hdr))
+    for h in (1e-3, 0.5e-3):
+        grid = CellGrid(r_in_m=R_IN, r_out_m=0.225, h_m=h)
+        solver = PressureSolver(grid, prm, SolverParams(tol_pa=1e-6, linear_rtol=1e-10))
+        P = solver.steady(0.75 * domain_area_fraction(grid))
+        act = solver.geometry.active
+        r = np.where(act, grid.radius(), R_IN)
+        L = math.log(0.225 / R_IN)
+        q = lambda rr: prm.p_inlet_pa ** 2 + (prm.p_atm_pa ** 2 - prm.p_inlet_pa ** 2) * np.log(rr / R_IN) / L
+        e = np.abs(P - np.sqrt(q(r)))[act] / prm.overpressure_pa
+        k = float(permeability_from_solid_fraction_2d(0.75, prm.bead_radius_m))
+        flow = math.pi * k * prm.gap_m * (prm.p_inlet_pa ** 2 - prm.p_atm_pa ** 2) / (prm.viscosity_pa_s * L * prm.p_atm_pa)
+        f = solver.stats.flux
+        mid = solver.pressure_at_radius(P, 0.1125) - prm.p_atm_pa
+        print(f"{h * 1e3:>5.2f} | {e.max():>10.2e} {math.sqrt(np.mean(e ** 2)):>10.2e} | {f.inlet_m3_s / flow - 1:>11.2e} "
+              f"{f.rim_m3_s / flow - 1:>12.2e} | {mid:>15.3f} {math.sqrt(q(np.array(0.1125))) - prm.p_atm_pa:>8.3f}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="smaller sizes and fewer intervals")
     ap.add_argument("--steps", type=int, default=None, help="coupling intervals per phase")
     ap.add_argument("--tol-pa", type=float, default=None, help="SolverParams.tol_pa (default: the default)")
-    ap.add_argument("--part", default="ABC", help="which parts to run, e.g. AC")
+    ap.add_argument("--part", default="ABCD", help="which parts to run, e.g. AC")
     args = ap.parse_args()
     sparams = SolverParams() if args.tol_pa is None else SolverParams(tol_pa=args.tol_pa)
     steps = args.steps or (8 if args.quick else 20)
@@ -222,6 +249,8 @@ def main():
         part_b((10_000, 50_000) if args.quick else (10_000, 20_000, 50_000, 100_000, 200_000))
     if "C" in args.part:
         part_c(steps, sparams)
+    if "D" in args.part:
+        part_d()
     print(f"\nload average at the end {os.getloadavg()[0]:.2f}")
 
 
