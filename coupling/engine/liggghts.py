@@ -237,7 +237,8 @@ class Liggghts:
     args : sequence of str
         Further command-line arguments (e.g. ``["-echo", "screen"]``).
     load_fixes : bool
-        Register ``fix plate_friction`` (default True).
+        Register ``fix plate_friction`` (default True). The plugin library is loaded either
+        way: it also carries the error filter of the screen stream.
     """
 
     def __init__(self, comm=None, *, screen: bool = True, log_path: str | os.PathLike | None = None,
@@ -245,12 +246,20 @@ class Liggghts:
         from mpi4py import MPI
         self._lib = load_library()
         self.comm = MPI.COMM_WORLD if comm is None else comm
-        self._plugin = load_plugin(self.comm) if load_fixes else None
+        # The plugin also carries the error filter of the screen stream, so it is loaded
+        # even when its fixes are not wanted.
+        self._plugin = load_plugin(self.comm)
+        self._fixes = bool(load_fixes)
         self._tmp_log = None
         if not screen and log_path is None:
             fd, name = tempfile.mkstemp(prefix="liggghts-", suffix=".log")
             os.close(fd)
             self._tmp_log = log_path = name
+        if log_path is not None:
+            # LIGGGHTS aborts without a word (its screen is off) if it cannot open the log
+            log_path = Path(log_path).absolute()
+            if not log_path.parent.is_dir():
+                raise UserError(f"folder of the LIGGGHTS log does not exist: {log_path.parent}")
         argv = ["liggghts"]
         if not screen:
             argv += ["-screen", "none"]
@@ -265,16 +274,15 @@ class Liggghts:
             raise EngineNotFound("lammps_open returned no instance")
         self._h = handle
         self.log_path = None if log_path is None else str(log_path)
-        if self._plugin is not None:
-            if not screen:
-                self._plugin.heleshaw_screen_errors_only(self._h)
+        if not screen:
+            self._plugin.heleshaw_screen_errors_only(self._h)
+        if self._fixes:
             self._plugin.heleshaw_register_fixes(self._h)
 
     # --- lifetime ------------------------------------------------------------------------
     def close(self) -> None:
         if getattr(self, "_h", None) is not None and self._h.value:
-            if self._plugin is not None:
-                self._plugin.heleshaw_screen_release(self._h)
+            self._plugin.heleshaw_screen_release(self._h)
             self._lib.lammps_close(self._h)
             self._h = None
             if self._tmp_log and self.comm.Get_rank() == 0:
@@ -421,8 +429,6 @@ class Liggghts:
 
     def fix_peratom(self, fix_id: str) -> np.ndarray:
         """Per-atom array of a fix, view of shape (nlocal, ncols)."""
-        if self._plugin is None:
-            raise RuntimeError("fix_peratom needs the heleshaw plugin (load_fixes=True)")
         ncols = ctypes.c_int()
         ptr = self._plugin.heleshaw_fix_peratom_array(self._handle(), fix_id.encode(),
                                                       ctypes.byref(ncols))
@@ -435,8 +441,6 @@ class Liggghts:
 
     def external_forces(self, fix_id: str) -> np.ndarray:
         """Writable (nlocal, 3) view of the force array of ``fix ID group external pf/array N`` [N]."""
-        if self._plugin is None:
-            raise RuntimeError("external_forces needs the heleshaw plugin (load_fixes=True)")
         ptr = self._plugin.heleshaw_fix_external_forces(self._handle(), fix_id.encode())
         n = self.nlocal
         if not ptr:
@@ -455,8 +459,6 @@ class Liggghts:
         return value
 
     def has_fix_style(self, style: str) -> bool:
-        if self._plugin is None:
-            return False
         return bool(self._plugin.heleshaw_has_fix_style(self._handle(), style.encode()))
 
     # --- whole-system gathers (rank-independent order: by atom ID) --------------------

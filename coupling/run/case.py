@@ -132,6 +132,10 @@ class NumericsParams:
     max_overlap_fraction : stop when a contact overlap exceeds this fraction of the
         smaller diameter (checked at each snapshot).
     seed : seed of anything random in the run (the packing has its own).
+    relax_s : longest DEM time before the valve opens [s]: the packing, made with the softer
+        contacts of the preparation, relaxes its residual overlaps with this case's contacts
+        and no gas until the plate friction holds every grain; the injection (t = 0) starts
+        from that state.
     """
 
     kn_N_per_m: float = 1000.0
@@ -143,10 +147,13 @@ class NumericsParams:
     drag_rho_min_2d: float = 0.375
     max_overlap_fraction: float = 0.05
     seed: int = 1
+    relax_s: float = 0.02
 
     def __post_init__(self):
         _positive(self, "kn_N_per_m", "dt_s", "cell_size_m", "skin_m", "drag_rho_min_2d",
                   "max_overlap_fraction")
+        if not (math.isfinite(self.relax_s) and self.relax_s >= 0):
+            raise ValueError(f"relax_s must be >= 0 s, got {self.relax_s!r}")
         if self.gamman_per_s < 0:
             raise ValueError(f"gamman_per_s must be >= 0, got {self.gamman_per_s!r}")
         if self.steps_per_coupling < 1:

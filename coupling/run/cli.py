@@ -98,7 +98,6 @@ def main(args: argparse.Namespace) -> int:
 
     from coupling.run.case import load_case
     from coupling.run.driver import _status, default_run_dir, run_injection
-    from coupling.io import write_text_atomic
 
     comm = MPI.COMM_WORLD
     rank = comm.Get_rank()
@@ -110,7 +109,6 @@ def main(args: argparse.Namespace) -> int:
     check_packing_matches(case, packing)
     if rank == 0:
         run_dir.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(run_dir / "config.toml", case.to_toml())
         _status(run_dir, "incomplete", reason="running, or killed before the end",
                 started=time.strftime("%Y-%m-%dT%H:%M:%S"))
     comm.Barrier()

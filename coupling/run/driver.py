@@ -18,6 +18,11 @@ The drag is explicit over the interval (computed from the grains at its start): 
 interval is short against the grain motion (a grain moves < 1e-3 of a cell per interval
 at the velocities seen here), and the pressure itself is implicit.
 
+Before the valve opens (t = 0) the packing relaxes without gas until the plate friction
+holds every grain (at most ``relax_s``): the
+preparation's softer contacts leave overlaps of up to about 1 % of a diameter, whose
+release under the injection's stiffer contacts would otherwise count as grain motion.
+
 The run folder is created only after the case has been validated and the packing is
 there; its ``status.json`` says ``running`` until the run ends (``complete``, ``failed``
 with the reason, or ``interrupted``); a killed run stays ``running`` = incomplete, and
@@ -39,7 +44,7 @@ from coupling.engine.datafile import write_data
 from coupling.errors import NumericalError, UserError
 from coupling.exchange import deposit_sums, drag_forces, fields_from_sums
 from coupling.grid import CellGrid
-from coupling.io import TimeseriesWriter, write_json_atomic, write_snapshot, write_vtk
+from coupling.io import TimeseriesWriter, write_json_atomic, write_snapshot, write_text_atomic, write_vtk
 from coupling.io.snapshots import Snapshot
 from coupling.measure import MEASURE_UNITS, Measurer, summarize_series
 from coupling.pressure import PressureSolver, permeability_from_solid_fraction_2d
@@ -144,6 +149,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
     half = cell.r_out_m + margin
     data_file = run_dir / "initial.data"
     if rank == 0:
+        write_text_atomic(run_dir / "config.toml", case.to_toml())
         write_data(data_file, x0, y0, r0, density, box_m=(-half, half, -half, half),
                    title=f"heleshaw injection start, case {case.name}")
     comm.Barrier()
@@ -166,6 +172,19 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         # the open rim: grains whose centre passed it are removed (paper section II)
         lmp.command(f"region beyond_rim cylinder z 0 0 {cell.r_out_m!r} INF INF side out units box")
 
+        # --- before the valve opens: relax the residual overlaps of the preparation -------
+        relax_steps = int(round(nm.relax_s / nm.dt_s))
+        relaxed_steps = 0
+        if relax_steps:
+            lmp.external_forces("drag")[:, :] = 0.0
+            tc = time.perf_counter()
+            chunk = max(1, min(relax_steps, int(round(5e-4 / nm.dt_s))))
+            while relaxed_steps < relax_steps:      # until friction holds every grain
+                lmp.command(f"run {chunk}" + ("" if relaxed_steps == 0 else " pre no post no"))
+                relaxed_steps += chunk
+                if lmp.fix_scalar("fric") == 0.0:
+                    break
+            timers.dem_s += time.perf_counter() - tc
         pressure = solver.initial_pressure() if solver is not None else None
         if couple:
             pressure = comm.bcast(pressure, root=0)
@@ -175,7 +194,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         n_removed = 0
         fields = None
         t_wall0 = time.perf_counter()
-        need_setup = True
+        need_setup = relax_steps == 0
         snap_index = 0
         for k in range(total + 1):
             t_s = k * interval
