@@ -57,7 +57,12 @@ def run_executable(script: Path, variables: Mapping[str, object], workdir: Path,
             raise UserError("--np > 1 needs 'mpirun' on PATH")
         extra = ["--allow-run-as-root"] if os.geteuid() == 0 else []
         cmd = [mpirun, *extra, "-np", str(nprocs), *cmd]
-    proc = subprocess.run(cmd, cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # A process that has initialised MPI itself (e.g. after using the library binding, which
+    # imports mpi4py) carries OpenMPI/PMIx variables of its singleton; a child mpirun that
+    # inherits them fails to start. The child gets a clean MPI environment.
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "PMI_"))}
+    proc = subprocess.run(cmd, cwd=workdir, env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True)
     log = workdir / log_name
     if proc.returncode != 0:
         text = log.read_text(errors="replace") if log.is_file() else ""
