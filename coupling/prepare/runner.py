@@ -85,6 +85,7 @@ def run_library(script: Path, variables: Mapping[str, object], workdir: Path,
         raise UserError(f"the LIGGGHTS library binding is not available ({exc}); "
                         f"use --engine executable") from None
     from mpi4py import MPI
+    workdir = Path(workdir).absolute()     # the chdir below must not move a relative log path
     log = workdir / log_name
     cwd = os.getcwd()
     os.chdir(workdir)  # relative file names in the script resolve in workdir, as for the executable
