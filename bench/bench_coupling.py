@@ -4,7 +4,7 @@ Uncoupled = plain LIGGGHTS with fix plate_friction (no deposition, no pressure, 
 coupled = the full driver (deposition + Allreduce, pressure solve, drag). Both in one
 process, interleaved, best of the repeats (the machine is shared), no snapshot output.
 
-    .venv/bin/python bench/bench_coupling.py CASE [--intervals 40] [--repeats 2] [--set TABLE.KEY=VALUE ...]
+    .venv/bin/python bench/bench_coupling.py CASE [--steps 2000] [--repeats 2] [--set TABLE.KEY=VALUE ...]
     mpirun -np 2 .venv/bin/python bench/bench_coupling.py CASE ...
 
 Prints wall times, the overhead ratio (target of issue 6: <= 1.25), the breakdown of the
@@ -30,7 +30,7 @@ from coupling.run.driver import run_injection  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case")
-    ap.add_argument("--intervals", type=int, default=40, help="coupling intervals per run")
+    ap.add_argument("--steps", type=int, default=2000, help="DEM steps per run")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--set", action="append", default=[])
     args = ap.parse_args()
@@ -44,7 +44,7 @@ def main() -> None:
             tmp = Path(comm.bcast(tempfile.mkdtemp() if comm.rank == 0 else None, root=0))
             comm.Barrier()
             t0 = time.perf_counter()
-            res = run_injection(case, packing, tmp, comm=comm, couple=couple, n_couplings=args.intervals,
+            res = run_injection(case, packing, tmp, comm=comm, couple=couple, n_steps=args.steps,
                                 write_outputs=False)
             dt = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
             key = "coupled" if couple else "uncoupled"
@@ -54,11 +54,11 @@ def main() -> None:
     if comm.rank != 0:
         return
     nm = case.numerics
-    steps = args.intervals * nm.steps_per_coupling
-    sim_s = args.intervals * nm.coupling_interval_s
+    sim_s = args.steps * nm.dt_s
     n = len(packing.x_m)
     print(f"case {case.name}: {n} grains, grid cell {nm.cell_size_m * 1e3:g} mm, {comm.size} rank(s), "
-          f"{args.intervals} intervals x {nm.steps_per_coupling} steps = {steps} steps ({sim_s:.4g} s simulated)")
+          f"{args.steps} steps of {nm.dt_s:g} s ({sim_s:.4g} s simulated), intervals of at most "
+          f"{nm.steps_per_coupling} steps")
     for key in ("uncoupled", "coupled"):
         print(f"  {key:<10} wall {best[key]:8.3f} s   breakdown {timers[key]}")
     ratio = best["coupled"] / best["uncoupled"]

@@ -15,4 +15,12 @@ Subpackages and modules (the architecture, one concern each):
 Physics kernels never touch MPI or files; the drivers do.
 """
 
+import os as _os
+
+# One BLAS thread per process unless the user says otherwise: runs are parallel by MPI ranks,
+# and a threaded OpenBLAS made the AMG solves ~10x slower on a loaded 2-core machine. This
+# takes effect only if numpy is imported after this package.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    _os.environ.setdefault(_var, "1")
+
 __version__ = "0.1.0"

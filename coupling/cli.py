@@ -9,18 +9,11 @@ line, exit code 2; nothing is printed as a traceback for them.
 
 from __future__ import annotations
 
-import os
+import argparse
+import importlib
+import sys
 
-# One BLAS thread per process: the runs are parallel by MPI ranks, and a threaded OpenBLAS
-# slowed the AMG solves about 10x on a loaded 2-core machine. Set before numpy loads.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-
-import argparse  # noqa: E402
-import importlib  # noqa: E402
-import sys  # noqa: E402
-
-from coupling.errors import UserError  # noqa: E402
+from coupling.errors import UserError
 
 # Modules that contribute subcommands, in the order they appear in --help.
 # Keep this list the only place a subcommand is registered.

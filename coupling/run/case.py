@@ -19,7 +19,6 @@ Unknown tables and keys are refused, as are missing required keys and wrong type
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -124,7 +123,10 @@ class NumericsParams:
     gamman_per_s : normal damping [1/s] (hooke/stiffness: times the effective mass).
     dt_s : DEM time step [s]; must resolve the contact time pi sqrt(m_eff/kn) of the
         lightest pair (checked: at least 10 steps).
-    steps_per_coupling : DEM steps per coupling interval (drag held over it).
+    steps_per_coupling : most DEM steps per coupling interval (the drag is held over it).
+    min_steps_per_coupling : fewest DEM steps per coupling interval.
+    max_travel_per_coupling : the interval is shortened so that the fastest grain travels at
+        most this fraction of a grid cell in it (adaptive coupling interval).
     cell_size_m : pressure-grid cell size [m] (<= r_in_m).
     skin_m : neighbour-list skin [m].
     drag_rho_min_2d : lower cutoff of the 2D solid fraction in the drag -grad P / n (the
@@ -141,7 +143,9 @@ class NumericsParams:
     kn_N_per_m: float = 1000.0
     gamman_per_s: float = 1.0e4
     dt_s: float = 4e-6
-    steps_per_coupling: int = 25
+    steps_per_coupling: int = 100
+    min_steps_per_coupling: int = 10
+    max_travel_per_coupling: float = 0.05
     cell_size_m: float = 1e-3
     skin_m: float = 2e-4
     drag_rho_min_2d: float = 0.375
@@ -156,11 +160,15 @@ class NumericsParams:
             raise ValueError(f"relax_s must be >= 0 s, got {self.relax_s!r}")
         if self.gamman_per_s < 0:
             raise ValueError(f"gamman_per_s must be >= 0, got {self.gamman_per_s!r}")
-        if self.steps_per_coupling < 1:
-            raise ValueError(f"steps_per_coupling must be >= 1, got {self.steps_per_coupling!r}")
+        if not 1 <= self.min_steps_per_coupling <= self.steps_per_coupling:
+            raise ValueError(f"need 1 <= min_steps_per_coupling ({self.min_steps_per_coupling}) <= "
+                             f"steps_per_coupling ({self.steps_per_coupling})")
+        if not 0 < self.max_travel_per_coupling <= 1:
+            raise ValueError(f"max_travel_per_coupling must lie in (0, 1], got {self.max_travel_per_coupling!r}")
 
     @property
     def coupling_interval_s(self) -> float:
+        """The longest coupling interval [s]."""
         return self.dt_s * self.steps_per_coupling
 
 
@@ -257,9 +265,6 @@ def _check_consistency(case: Case, file: Path) -> None:
     if nm.cell_size_m > case.cell.r_in_m:
         raise UserError(f"{file} [numerics]: cell_size_m={nm.cell_size_m} cannot resolve the inlet "
                         f"of radius r_in_m={case.cell.r_in_m}; use cell_size_m <= r_in_m")
-    if case.output.snapshot_every_s < nm.coupling_interval_s:
-        raise UserError(f"{file} [output]: snapshot_every_s={case.output.snapshot_every_s} is shorter "
-                        f"than one coupling interval ({nm.coupling_interval_s:g} s)")
     # the lightest contact (two smallest grains) must be resolved by the time step
     d_mean = case.packing.d_mean_m if getattr(case.packing, "d_mean_m", None) else case.cell.gap_m
     ratio = getattr(case.packing, "d_ratio", 2.0)
@@ -270,11 +275,6 @@ def _check_consistency(case: Case, file: Path) -> None:
         raise UserError(f"{file} [numerics]: dt_s={nm.dt_s:g} s does not resolve the contact time "
                         f"{t_contact:.3g} s of the smallest grains (kn_N_per_m={nm.kn_N_per_m:g}); "
                         f"use dt_s <= {t_contact / 10:.3g}")
-
-
-def resolved_tables(case: Case) -> dict[str, dict[str, Any]]:
-    return {name: to_table(getattr(case, name)) for name in TABLES}
-
-
-def replace(case: Case, **tables) -> Case:
-    return dataclasses.replace(case, **tables)
+    if case.output.snapshot_every_s < nm.dt_s * nm.min_steps_per_coupling:
+        raise UserError(f"{file} [output]: snapshot_every_s={case.output.snapshot_every_s} is shorter "
+                        f"than the shortest coupling interval ({nm.dt_s * nm.min_steps_per_coupling:g} s)")

@@ -1,6 +1,7 @@
 """The coupled injection run: LIGGGHTS grains + gas pressure + plate friction.
 
-One coupling interval (``numerics.steps_per_coupling`` DEM steps of ``dt_s``):
+One coupling interval (at most ``numerics.steps_per_coupling`` DEM steps of ``dt_s``, fewer
+when grains move fast, see ``interval_steps``):
 
 1. every rank deposits its local grains on the grid (exact disc/cell overlaps); the
    per-cell sums are added over the ranks (one Allreduce), giving the 2D solid fraction
@@ -14,9 +15,10 @@ One coupling interval (``numerics.steps_per_coupling`` DEM steps of ``dt_s``):
 5. grains beyond the open rim are removed and counted;
 6. at snapshot times: measures, snapshot, VTK, time-series row (rank 0 writes).
 
-The drag is explicit over the interval (computed from the grains at its start): the
-interval is short against the grain motion (a grain moves < 1e-3 of a cell per interval
-at the velocities seen here), and the pressure itself is implicit.
+The drag is explicit over the interval (computed from the grains at its start), so the
+interval is shortened until the fastest grain moves at most ``max_travel_per_coupling``
+(default 5 %) of a grid cell in it; the pressure itself is implicit. Halving the interval, or
+making it 4x longer, changes the quickstart's r_i by less than 1 % (bench/convergence_quickstart.py).
 
 Before the valve opens (t = 0) the packing relaxes without gas until the plate friction
 holds every grain (at most ``relax_s``): the
@@ -42,7 +44,7 @@ import numpy as np
 
 from coupling.engine.datafile import write_data
 from coupling.errors import NumericalError, UserError
-from coupling.exchange import deposit_sums, drag_forces, fields_from_sums
+from coupling.exchange import deposit_sums, drag_forces, fields_from_sums, grain_overlaps
 from coupling.grid import CellGrid
 from coupling.io import TimeseriesWriter, write_json_atomic, write_snapshot, write_text_atomic, write_vtk
 from coupling.io.snapshots import Snapshot
@@ -68,6 +70,7 @@ class Timers:
     pressure_s: float = 0.0
     drag_s: float = 0.0
     output_s: float = 0.0
+    intervals: int = 0
 
     def as_dict(self) -> dict[str, float]:
         return {k: round(v, 3) for k, v in self.__dict__.items()}
@@ -121,13 +124,13 @@ def default_run_dir(case: Case) -> Path:
 
 
 def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool = True,
-                  n_couplings: int | None = None, write_outputs: bool = True) -> RunResult:
+                  n_steps: int | None = None, write_outputs: bool = True) -> RunResult:
     """Run the coupled injection for ``case`` from ``packing`` (a PreparedPacking-like object
     with x_m, y_m, r_m and summary) into ``run_dir`` (created by the caller, empty).
 
     ``couple=False`` runs the same DEM (plate friction included) without the gas: no
-    deposition, no pressure, zero drag (the benchmark's reference). ``n_couplings`` stops
-    after that many intervals instead of ``duration_s``. ``write_outputs=False`` skips
+    deposition, no pressure, zero drag (the benchmark's reference). ``n_steps`` stops
+    after that many DEM steps instead of ``duration_s``. ``write_outputs=False`` skips
     snapshots/VTK/figures (benchmarks).
     """
     from mpi4py import MPI
@@ -156,10 +159,10 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
 
     solver = PressureSolver(grid, case.gas_params(), case.solver) if couple and rank == 0 else None
     timers = Timers()
-    interval = nm.coupling_interval_s
-    total = n_couplings if n_couplings is not None else int(math.ceil(case.injection.duration_s / interval - 1e-9))
-    snap_every = max(1, int(round(case.output.snapshot_every_s / interval)))
-    progress = _Progress(total * interval, case.output.progress and rank == 0 and write_outputs)
+    # Time is counted in DEM steps: snapshots fall on exact steps, intervals adapt (below).
+    total_steps = int(round(case.injection.duration_s / nm.dt_s)) if n_steps is None else int(n_steps)
+    snap_steps = max(1, int(round(case.output.snapshot_every_s / nm.dt_s)))
+    progress = _Progress(total_steps * nm.dt_s, case.output.progress and rank == 0 and write_outputs)
 
     lmp = Liggghts(comm=comm, screen=False, log_path=run_dir / "log.liggghts")
     try:
@@ -196,8 +199,10 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         t_wall0 = time.perf_counter()
         need_setup = relax_steps == 0
         snap_index = 0
-        for k in range(total + 1):
-            t_s = k * interval
+        step = 0                 # DEM steps since the valve opened
+        k = 0                    # coupling intervals done
+        while True:
+            t_s = step * nm.dt_s
             # --- grains -> grid -------------------------------------------------------
             x, v, r = lmp.x, lmp.v, lmp.radius
             if not (np.all(np.isfinite(x[:, :2])) and np.all(np.isfinite(v[:, :2]))):
@@ -205,15 +210,17 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                                      f"(time step {nm.dt_s:g} s too large for kn = {nm.kn_N_per_m:g} N/m?)")
             if couple:
                 tc = time.perf_counter()
-                sums = deposit_sums(grid, x[:, 0], x[:, 1], r, v[:, 0], v[:, 1])
+                # the grains stay put until the drag is computed: one overlap computation serves both
+                overlaps = grain_overlaps(grid, x[:, 0], x[:, 1], r)
+                sums = deposit_sums(grid, x[:, 0], x[:, 1], r, v[:, 0], v[:, 1], overlaps=overlaps)
                 packed = np.concatenate(sums)
                 total_sums = np.empty_like(packed)
                 comm.Allreduce(packed, total_sums, op=MPI.SUM)
                 m = grid.n * grid.n
                 fields = fields_from_sums(grid, total_sums[:m], total_sums[m:2 * m], total_sums[2 * m:])
                 timers.deposit_s += time.perf_counter() - tc
-            is_snap = write_outputs and (k % snap_every == 0 or k == total)
-            if is_snap:
+            done = step >= total_steps
+            if write_outputs and (step % snap_steps == 0 or done):
                 to = time.perf_counter()
                 row, measurer, ts = _output(case, lmp, comm, grid, run_dir, snap_index, t_s, pressure, fields,
                                             solver, measurer, ts, n_removed, n_initial, t_wall0)
@@ -222,8 +229,13 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                     rows.append(row)
                     progress.update(t_s, row.get("r_i_m", float("nan")), n_removed, row.get("regime"))
                 timers.output_s += time.perf_counter() - to
-            if k == total:
+            if done:
                 break
+            # --- the interval: as long as allowed, as short as the fastest grain needs -------
+            v_max = comm.allreduce(float(np.sqrt(np.max(v[:, 0] ** 2 + v[:, 1] ** 2, initial=0.0))), op=MPI.MAX)
+            steps = interval_steps(nm, grid.h_m, v_max)
+            steps = min(steps, snap_steps - step % snap_steps, total_steps - step)   # land on snapshots
+            interval = steps * nm.dt_s
             # --- gas pressure over the interval (rank 0), broadcast -----------------------
             if couple:
                 tc = time.perf_counter()
@@ -233,9 +245,8 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 timers.pressure_s += time.perf_counter() - tc
                 # --- grid -> grains: the drag of eq. (4) ---------------------------------
                 tc = time.perf_counter()
-                x, r = lmp.x, lmp.radius
                 fx, fy = drag_forces(grid, pressure, fields[0], x[:, 0], x[:, 1], r, cell.gap_m,
-                                     rho_min_2d=nm.drag_rho_min_2d)
+                                     rho_min_2d=nm.drag_rho_min_2d, overlaps=overlaps)
                 timers.drag_s += time.perf_counter() - tc
             ext = lmp.external_forces("drag")
             ext[:, :] = 0.0
@@ -244,8 +255,10 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 ext[:, 1] = fy
             # --- DEM over the interval ----------------------------------------------------
             tc = time.perf_counter()
-            lmp.command(f"run {nm.steps_per_coupling}" + ("" if need_setup else " pre no post no"))
+            lmp.command(f"run {steps}" + ("" if need_setup else " pre no post no"))
             need_setup = False
+            step += steps
+            k += 1
             # --- open rim: remove grains beyond it ----------------------------------------
             rr = np.hypot(lmp.x[:, 0], lmp.x[:, 1])
             out_local = int(np.count_nonzero(rr > cell.r_out_m))
@@ -255,6 +268,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 n_removed += out_all
                 need_setup = True          # local atom lists changed: full setup next run
             timers.dem_s += time.perf_counter() - tc
+        timers.intervals = k
         progress.done()
         summary = None
         if rank == 0 and write_outputs:
@@ -268,6 +282,17 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         raise NumericalError(f"grains not conserved: {n_now} in the cell + {n_removed} removed "
                              f"!= {n_initial} at the start (lost atoms)")
     return RunResult(run_dir=run_dir, summary=summary or {}, timers=timers)
+
+
+def interval_steps(nm, h_m: float, v_max_m_s: float) -> int:
+    """DEM steps of the next coupling interval: ``steps_per_coupling`` at most, fewer when the
+    fastest grain would travel more than ``max_travel_per_coupling`` of a grid cell (the drag
+    is held over the interval, so the grains must not outrun it), ``min_steps_per_coupling``
+    at least."""
+    n = nm.steps_per_coupling
+    if v_max_m_s > 0.0:
+        n = min(n, int(nm.max_travel_per_coupling * h_m / (v_max_m_s * nm.dt_s)))
+    return max(nm.min_steps_per_coupling, min(n, nm.steps_per_coupling))
 
 
 def _check_time_step(case: Case, r_m: np.ndarray, density: float) -> None:
