@@ -499,7 +499,15 @@ class PressureSolver:
             x, its, ok, rel, tiny, err = _pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
                                               to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
             if ok and np.all(np.isfinite(x)):
-                if its >= 3 and rel ** (1.0 / its) > sp_.amg_rebuild_contraction:
+                # The residual rate says how good the preconditioner is only when CG ran down
+                # to rtol; a solve stopped early by the Pa step tolerance has a large final
+                # residual whatever the hierarchy (that read as "drifted" and rebuilt it every
+                # other step at full scale), so there only a long solve asks for a rebuild.
+                if rel <= sp_.linear_rtol:
+                    drifted = its >= 3 and rel ** (1.0 / its) > sp_.amg_rebuild_contraction
+                else:
+                    drifted = its >= 12
+                if drifted:
                     self._rebuild_next = True
                 return x, its, tiny, err
             if fresh or attempt == 1:

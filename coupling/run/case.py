@@ -145,7 +145,7 @@ class NumericsParams:
     dt_s: float = 4e-6
     steps_per_coupling: int = 100
     min_steps_per_coupling: int = 10
-    max_travel_per_coupling: float = 0.05
+    max_travel_per_coupling: float = 0.2
     cell_size_m: float = 1e-3
     skin_m: float = 2e-4
     drag_rho_min_2d: float = 0.375

@@ -17,17 +17,18 @@ when grains move fast, see ``interval_steps``):
 
 The drag is explicit over the interval (computed from the grains at its start), so the
 interval is shortened until the fastest grain moves at most ``max_travel_per_coupling``
-(default 5 %) of a grid cell in it; the pressure itself is implicit. Halving the interval, or
-making it 4x longer, changes the quickstart's r_i by less than 1 % (bench/convergence_quickstart.py).
+(default 20 %) of a grid cell in it; the pressure itself is implicit. In the quickstart,
+5 % instead of 20 %, fixed 25-step intervals, or dt and interval halved change r_i by less
+than 2 % (bench/convergence_quickstart.py).
 
 Before the valve opens (t = 0) the packing relaxes without gas until the plate friction
-holds every grain (at most ``relax_s``): the
-preparation's softer contacts leave overlaps of up to about 1 % of a diameter, whose
-release under the injection's stiffer contacts would otherwise count as grain motion.
+holds every grain (at most ``relax_s``): the preparation's softer contacts leave overlaps
+of up to a few % of a diameter, whose release under the injection's stiffer contacts would
+otherwise count as grain motion.
 
 The run folder is created only after the case has been validated and the packing is
-there; its ``status.json`` says ``running`` until the run ends (``complete``, ``failed``
-with the reason, or ``interrupted``); a killed run stays ``running`` = incomplete, and
+there; its ``status.json`` says ``incomplete`` until the run ends (``complete``, ``failed``
+with the reason, or ``interrupted``); a killed run stays ``incomplete``, and
 every file in the folder is readable (all written atomically or line by line).
 """
 
