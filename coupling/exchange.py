@@ -288,3 +288,45 @@ def interpolate_cell_field(grid: CellGrid, field, x_m, y_m) -> np.ndarray:
     ft = t - j
     return ((1 - ft) * ((1 - fs) * f[j, i] + fs * f[j, i + 1])
             + ft * ((1 - fs) * f[j + 1, i] + fs * f[j + 1, i + 1]))
+
+
+def carrier_velocity(grid: CellGrid, solid_fraction_2d, ux_m_s, uy_m_s, rho_cut_2d: float = RHO_MIN_2D):
+    """Solid velocity [m/s] that carries the gas in the pressure equation, per cell.
+
+    In eq. (2) the gas is advected with the granular velocity u and compressed by its
+    divergence. That u is a continuum field: in a nearly empty cell (the cavity, the rim) it
+    is the velocity of the one or two grains passing through, and advecting the gas at
+    their speed (which there is as large as the Darcy velocity) drove the pressure below
+    atmospheric in the cavity. Like the permeability cutoff of the paper (rho_min, IV.A),
+    below the 2D solid fraction ``rho_cut_2d`` (default (3/2) 0.25) the velocity is scaled
+    by rho / rho_cut, so that it vanishes smoothly where there is no granular medium.
+    """
+    rho = effective_solid_fraction(grid, solid_fraction_2d)
+    w = np.clip(rho / float(rho_cut_2d), 0.0, 1.0)
+    return np.asarray(ux_m_s) * w, np.asarray(uy_m_s) * w
+
+
+def smooth_sums(grid: CellGrid, *sums, passes: int = 1):
+    """Binomial smoothing of per-cell sums (flattened grid.shape arrays), ``passes`` times.
+
+    Each pass convolves with [1 2 1]/4 in x and in y (a kernel of standard deviation
+    h/sqrt(2) per pass), which keeps the total of every sum exactly, except what crosses
+    the grid edge (there is no solid there: the grid extends a cell beyond the rim). Grains
+    are about one cell across, so the exact disc/cell areas jump by tens of % as a grain
+    crosses a cell face; the gas pressure feels every such jump as a compression on the
+    scale of the absolute pressure. Smoothing the solid area and momentum the same way keeps
+    solid fraction and velocity consistent. ``passes = 0`` returns the sums unchanged.
+    """
+    from scipy.ndimage import correlate1d
+
+    if passes < 0:
+        raise InvalidInputError(f"smoothing passes must be >= 0, got {passes!r}")
+    k = np.array([0.25, 0.5, 0.25])
+    out = []
+    for a in sums:
+        f = np.asarray(a, dtype=float).reshape(grid.shape)
+        for _ in range(passes):
+            f = correlate1d(f, k, axis=0, mode="constant")
+            f = correlate1d(f, k, axis=1, mode="constant")
+        out.append(f.ravel())
+    return tuple(out)

@@ -25,6 +25,7 @@ overpressure_pa    ()         imposed inlet overpressure [Pa]
 p_atm_pa           ()         atmospheric pressure [Pa] (default 101325)
 gap_m              ()         plate gap [m]
 bead_radius_m      ()         radius of the real beads for Carman-Kozeny [m]
+grid_margin_m      ()         margin of the pressure grid beyond the rim [m] (CellGrid margin_m; 0)
 =================  =========  ===========================================================
 
 The first snapshot (lowest index) is the initial state. Files are written atomically.
@@ -51,7 +52,7 @@ SCALAR_KEYS = ("t_s", "r_in_m", "r_out_m", "h_m")
 REQUIRED = SCALAR_KEYS + GRAIN_KEYS + FIELD_KEYS
 OPTIONAL_GRAIN = ("p_par_pa", "friction_N", "sliding", "fx_drag_N", "fy_drag_N")
 OPTIONAL_FIELD = ("permeability_m2", "ux_m_s", "uy_m_s")
-OPTIONAL_SCALAR = ("overpressure_pa", "p_atm_pa", "gap_m", "bead_radius_m")
+OPTIONAL_SCALAR = ("overpressure_pa", "p_atm_pa", "gap_m", "bead_radius_m", "grid_margin_m")
 ALLOWED = REQUIRED + OPTIONAL_GRAIN + OPTIONAL_FIELD + OPTIONAL_SCALAR
 P_ATM_PA = 101325.0
 
@@ -91,7 +92,9 @@ class Snapshot:
     @property
     def grid(self) -> CellGrid:
         """The pressure grid the fields live on."""
-        return CellGrid(r_in_m=float(self.r_in_m), r_out_m=float(self.r_out_m), h_m=float(self.h_m))
+        margin = self.arrays.get("grid_margin_m")
+        return CellGrid(r_in_m=float(self.r_in_m), r_out_m=float(self.r_out_m), h_m=float(self.h_m),
+                        margin_m=0.0 if margin is None else float(margin))
 
     @property
     def p_atm(self) -> float:
@@ -129,7 +132,8 @@ def _validate(index: int, arrays: dict[str, Any]) -> dict[str, np.ndarray]:
         if k in out and out[k].shape != (n,):
             raise UserError(f"write_snapshot: {k} has shape {out[k].shape}, expected ({n},) like x_m")
     try:
-        grid = CellGrid(r_in_m=float(out["r_in_m"]), r_out_m=float(out["r_out_m"]), h_m=float(out["h_m"]))
+        grid = CellGrid(r_in_m=float(out["r_in_m"]), r_out_m=float(out["r_out_m"]), h_m=float(out["h_m"]),
+                        margin_m=float(out.get("grid_margin_m", 0.0)))
     except ValueError as exc:
         raise UserError(f"write_snapshot: {exc}") from None
     for k in FIELD_KEYS + OPTIONAL_FIELD:

@@ -134,6 +134,10 @@ class NumericsParams:
     max_overlap_fraction : stop when a contact overlap exceeds this fraction of the
         smaller diameter (checked at each snapshot).
     seed : seed of anything random in the run (the packing has its own).
+    smoothing_passes : binomial smoothing passes of the deposited solid area and momentum
+        (coupling.exchange.smooth_sums; 0 = exact disc/cell areas only).
+    overlap_pressure : solve the pressure of an interval on a second thread while LIGGGHTS
+        runs it, the drag lagging the pressure by one interval (coupling/run/driver.py).
     relax_s : longest DEM time before the valve opens [s]: the packing, made with the softer
         contacts of the preparation, relaxes its residual overlaps with this case's contacts
         and no gas until the plate friction holds every grain; the injection (t = 0) starts
@@ -152,6 +156,8 @@ class NumericsParams:
     max_overlap_fraction: float = 0.05
     seed: int = 1
     relax_s: float = 0.02
+    overlap_pressure: bool = True
+    smoothing_passes: int = 1
 
     def __post_init__(self):
         _positive(self, "kn_N_per_m", "dt_s", "cell_size_m", "skin_m", "drag_rho_min_2d",
@@ -163,6 +169,8 @@ class NumericsParams:
         if not 1 <= self.min_steps_per_coupling <= self.steps_per_coupling:
             raise ValueError(f"need 1 <= min_steps_per_coupling ({self.min_steps_per_coupling}) <= "
                              f"steps_per_coupling ({self.steps_per_coupling})")
+        if self.smoothing_passes < 0:
+            raise ValueError(f"smoothing_passes must be >= 0, got {self.smoothing_passes!r}")
         if not 0 < self.max_travel_per_coupling <= 1:
             raise ValueError(f"max_travel_per_coupling must lie in (0, 1], got {self.max_travel_per_coupling!r}")
 

@@ -15,6 +15,12 @@ when grains move fast, see ``interval_steps``):
 5. grains beyond the open rim are removed and counted;
 6. at snapshot times: measures, snapshot, VTK, time-series row (rank 0 writes).
 
+With ``overlap_pressure`` (default) rank 0 solves the pressure of interval k on a second
+thread while LIGGGHTS runs interval k (LIGGGHTS runs in C without the GIL, so the two use
+two cores); the drag of interval k + 1 then uses it. The drag thus lags the pressure by one
+interval from the second interval on (the first waits for its own pressure, so that the
+sharp initial front at the inlet does not kick the grains).
+
 The drag is explicit over the interval (computed from the grains at its start), so the
 interval is shortened until the fastest grain moves at most ``max_travel_per_coupling``
 (default 20 %) of a grid cell in it; the pressure itself is implicit. In the quickstart,
@@ -37,6 +43,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,7 +52,8 @@ import numpy as np
 
 from coupling.engine.datafile import write_data
 from coupling.errors import NumericalError, UserError
-from coupling.exchange import deposit_sums, drag_forces, fields_from_sums, grain_overlaps
+from coupling.exchange import (carrier_velocity, deposit_sums, drag_forces, fields_from_sums, grain_overlaps,
+                               smooth_sums)
 from coupling.grid import CellGrid
 from coupling.io import TimeseriesWriter, write_json_atomic, write_snapshot, write_text_atomic, write_vtk
 from coupling.io.snapshots import Snapshot
@@ -142,11 +150,12 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
     rank = comm.Get_rank()
     nm, cell = case.numerics, case.cell
     run_dir = Path(run_dir)
-    grid = CellGrid(r_in_m=cell.r_in_m, r_out_m=cell.r_out_m, h_m=nm.cell_size_m)
     density = case.grains.liggghts_density(cell.gap_m)
-
     x0, y0, r0 = (np.asarray(packing.x_m, float), np.asarray(packing.y_m, float),
                   np.asarray(packing.r_m, float))
+    # the grid holds whole grains centred inside the rim, and what smoothing spreads of them
+    grid = CellGrid(r_in_m=cell.r_in_m, r_out_m=cell.r_out_m, h_m=nm.cell_size_m,
+                    margin_m=float(r0.max()) + nm.smoothing_passes * nm.cell_size_m)
     _check_time_step(case, r0, density)
     n_initial = int(x0.size)
     margin = 4 * float(r0.max()) + 4 * nm.cell_size_m
@@ -166,6 +175,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
     progress = _Progress(total_steps * nm.dt_s, case.output.progress and rank == 0 and write_outputs)
 
     lmp = Liggghts(comm=comm, screen=False, log_path=run_dir / "log.liggghts")
+    executor = ThreadPoolExecutor(max_workers=1) if solver is not None and nm.overlap_pressure else None
     try:
         lmp.set_variables({
             "data_file": data_file, "kn_N_per_m": repr(nm.kn_N_per_m), "gamman_per_s": repr(nm.gamman_per_s),
@@ -189,6 +199,8 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 if lmp.fix_scalar("fric") == 0.0:
                     break
             timers.dem_s += time.perf_counter() - tc
+        relax = {"relax_time_s": relaxed_steps * nm.dt_s,
+                 "relax_grains_still_sliding": int(lmp.fix_scalar("fric")) if relax_steps else None}
         pressure = solver.initial_pressure() if solver is not None else None
         if couple:
             pressure = comm.bcast(pressure, root=0)
@@ -202,6 +214,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         snap_index = 0
         step = 0                 # DEM steps since the valve opened
         k = 0                    # coupling intervals done
+        pending = None           # pressure solve running beside LIGGGHTS (overlap_pressure)
         while True:
             t_s = step * nm.dt_s
             # --- grains -> grid -------------------------------------------------------
@@ -218,8 +231,19 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 total_sums = np.empty_like(packed)
                 comm.Allreduce(packed, total_sums, op=MPI.SUM)
                 m = grid.n * grid.n
-                fields = fields_from_sums(grid, total_sums[:m], total_sums[m:2 * m], total_sums[2 * m:])
+                area, area_vx, area_vy = smooth_sums(grid, total_sums[:m], total_sums[m:2 * m], total_sums[2 * m:],
+                                                     passes=nm.smoothing_passes)
+                rho2d, ux, uy = fields_from_sums(grid, area, area_vx, area_vy)
+                # solid velocity in the gas equation: vanishes where there is no medium
+                fields = (rho2d, *carrier_velocity(grid, rho2d, ux, uy, nm.drag_rho_min_2d))
                 timers.deposit_s += time.perf_counter() - tc
+            if pending is not None:          # P(t_k), solved while LIGGGHTS ran the last interval
+                tc = time.perf_counter()
+                pressure = pending.result()
+                pending = None
+                timers.pressure_s += time.perf_counter() - tc
+            if couple and nm.overlap_pressure and k > 0:
+                pressure = comm.bcast(pressure, root=0)
             done = step >= total_steps
             if write_outputs and (step % snap_steps == 0 or done):
                 to = time.perf_counter()
@@ -237,12 +261,13 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
             steps = interval_steps(nm, grid.h_m, v_max)
             steps = min(steps, snap_steps - step % snap_steps, total_steps - step)   # land on snapshots
             interval = steps * nm.dt_s
-            # --- gas pressure over the interval (rank 0), broadcast -----------------------
+            # --- gas pressure (rank 0), broadcast ------------------------------------------
             if couple:
                 tc = time.perf_counter()
-                if rank == 0:
+                if rank == 0 and (k == 0 or not nm.overlap_pressure):
                     pressure = solver.step(pressure, fields[0], fields[1], fields[2], interval)
-                pressure = comm.bcast(pressure, root=0)
+                if k == 0 or not nm.overlap_pressure:
+                    pressure = comm.bcast(pressure, root=0)
                 timers.pressure_s += time.perf_counter() - tc
                 # --- grid -> grains: the drag of eq. (4) ---------------------------------
                 tc = time.perf_counter()
@@ -255,6 +280,10 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 ext[:, 0] = fx
                 ext[:, 1] = fy
             # --- DEM over the interval ----------------------------------------------------
+            if couple and rank == 0 and nm.overlap_pressure and k > 0:
+                # the pressure at the end of this interval, on the other core while LIGGGHTS
+                # runs (ctypes releases the GIL); the drag of the next interval uses it
+                pending = executor.submit(solver.step, pressure, fields[0], fields[1], fields[2], interval)
             tc = time.perf_counter()
             lmp.command(f"run {steps}" + ("" if need_setup else " pre no post no"))
             need_setup = False
@@ -274,10 +303,12 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         summary = None
         if rank == 0 and write_outputs:
             summary = _finish(case, run_dir, rows, n_removed, n_initial, time.perf_counter() - t_wall0, timers,
-                              comm.Get_size())
+                              comm.Get_size(), relax)
         n_now = lmp.natoms
         summary = comm.bcast(summary, root=0)
     finally:
+        if executor is not None:
+            executor.shutdown(wait=True)
         lmp.close()
     if n_now + n_removed != n_initial:
         raise NumericalError(f"grains not conserved: {n_now} in the cell + {n_removed} removed "
@@ -355,7 +386,7 @@ def _output(case, lmp, comm, grid, run_dir, index, t_s, pressure, fields, solver
     if pressure is None:
         pressure = np.full(grid.shape, case.injection.p_atm_pa)
     snap = {
-        "t_s": t_s, "r_in_m": cell.r_in_m, "r_out_m": cell.r_out_m, "h_m": grid.h_m,
+        "t_s": t_s, "r_in_m": cell.r_in_m, "r_out_m": cell.r_out_m, "h_m": grid.h_m, "grid_margin_m": grid.margin_m,
         "pressure_pa": pressure, "solid_fraction_2d": fields[0], "ux_m_s": fields[1], "uy_m_s": fields[2],
         "permeability_m2": permeability_from_solid_fraction_2d(fields[0], case.gas.bead_radius_m,
                                                                case.gas.rho_min_3d),
@@ -391,7 +422,7 @@ def _output(case, lmp, comm, grid, run_dir, index, t_s, pressure, fields, solver
     return row, measurer, ts
 
 
-def _finish(case, run_dir, rows, n_removed, n_initial, wall_s, timers, nranks) -> dict[str, Any]:
+def _finish(case, run_dir, rows, n_removed, n_initial, wall_s, timers, nranks, relax) -> dict[str, Any]:
     series = summarize_series(rows, case.measure, case.cell.r_out_m)
     last = rows[-1]
     summary = {
@@ -404,7 +435,7 @@ def _finish(case, run_dir, rows, n_removed, n_initial, wall_s, timers, nranks) -
         "n_grains_initial": n_initial, "n_grains_final": int(last["n_grains"]),
         "n_grains_removed": n_removed, "simulated_s": last["t_s"], "wall_time_s": round(wall_s, 2),
         "wall_time_breakdown_s": timers.as_dict(), "mpi_ranks": nranks,
-        "p_mid_pa_final": last.get("p_mid_pa"),
+        "p_mid_pa_final": last.get("p_mid_pa"), **relax,
     }
     summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()}
     write_json_atomic(run_dir / "summary.json", summary)

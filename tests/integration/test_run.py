@@ -61,7 +61,7 @@ def test_below_threshold_no_grain_moves_but_air_flows(tmp_path, tiny_packing):
 
 
 def test_above_threshold_an_empty_region_opens_and_compacts_ahead(tmp_path, tiny_packing):
-    result, run_dir, case = run_case(tmp_path, tiny_packing, injection={"overpressure_pa": 400.0,
+    result, run_dir, case = run_case(tmp_path, tiny_packing, injection={"overpressure_pa": 70.0,
                                                                         "duration_s": 0.02})
     s = result.summary
     assert s["regime"] >= 2
@@ -77,7 +77,7 @@ def test_above_threshold_an_empty_region_opens_and_compacts_ahead(tmp_path, tiny
 
 
 def test_same_case_and_seed_give_the_same_summary_twice(tmp_path, tiny_packing):
-    kw = dict(injection={"overpressure_pa": 400.0, "duration_s": 0.01})
+    kw = dict(injection={"overpressure_pa": 70.0, "duration_s": 0.01})
     a, _, _ = run_case(tmp_path / "a", tiny_packing, **kw)
     b, _, _ = run_case(tmp_path / "b", tiny_packing, **kw)
     drop = {"wall_time_s", "wall_time_breakdown_s"}
@@ -156,11 +156,11 @@ def test_killed_run_is_marked_incomplete_and_its_files_are_readable(tmp_path, ti
 @pytest.mark.mpi
 def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing):
     folder, packing = tiny_packing
-    one, _, case = run_case(tmp_path / "one", tiny_packing, injection={"overpressure_pa": 400.0,
+    one, _, case = run_case(tmp_path / "one", tiny_packing, injection={"overpressure_pa": 70.0,
                                                                        "duration_s": 0.01})
     case_dir = tmp_path / "case2"
     case_dir.mkdir()
-    text = (folder / "case.toml").read_text().replace("overpressure_pa = 1000.0", "overpressure_pa = 400.0")
+    text = (folder / "case.toml").read_text().replace("overpressure_pa = 1000.0", "overpressure_pa = 70.0")
     (case_dir / "case.toml").write_text(text.replace("[injection]", f"[injection]\npacking_dir = \"{folder / 'packing'}\""))
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                OMPI_MCA_rmaps_base_oversubscribe="1")
