@@ -34,7 +34,6 @@ import ctypes.util
 import os
 import re
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence

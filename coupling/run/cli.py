@@ -97,7 +97,7 @@ def main(args: argparse.Namespace) -> int:
     from mpi4py import MPI
 
     from coupling.run.case import load_case
-    from coupling.run.driver import _status, default_run_dir, run_injection
+    from coupling.run.driver import default_run_dir, run_injection, write_status
 
     comm = MPI.COMM_WORLD
     rank = comm.Get_rank()
@@ -109,26 +109,26 @@ def main(args: argparse.Namespace) -> int:
     check_packing_matches(case, packing)
     if rank == 0:
         run_dir.mkdir(parents=True, exist_ok=True)
-        _status(run_dir, "incomplete", reason="running, or killed before the end",
+        write_status(run_dir, "incomplete", reason="running, or killed before the end",
                 started=time.strftime("%Y-%m-%dT%H:%M:%S"))
     comm.Barrier()
     try:
         result = run_injection(case, packing, run_dir, comm=comm)
     except NumericalError as exc:
         if rank == 0:
-            _status(run_dir, "failed", reason=str(exc))
+            write_status(run_dir, "failed", reason=str(exc))
         print(f"heleshaw run: numerical failure: {exc}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
         if rank == 0:
-            _status(run_dir, "interrupted")
+            write_status(run_dir, "interrupted")
         raise
     except UserError as exc:
         if rank == 0:
-            _status(run_dir, "failed", reason=str(exc))
+            write_status(run_dir, "failed", reason=str(exc))
         raise
     if rank == 0:
-        _status(run_dir, "complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
+        write_status(run_dir, "complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
         s = result.summary
         fmt = lambda v, scale=1e3, unit="mm": "-" if v is None else f"{scale * v:.1f} {unit}"
         print(f"heleshaw run: {case.name}: regime {s.get('regime')}, r_i = {fmt(s.get('r_i_m'))}, "

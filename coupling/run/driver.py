@@ -92,7 +92,7 @@ class RunResult:
     timers: Timers = field(default_factory=Timers)
 
 
-def _status(run_dir: Path, status: str, **extra) -> None:
+def write_status(run_dir: Path, status: str, **extra) -> None:
     write_json_atomic(run_dir / "status.json", {"status": status, **extra})
 
 

@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 
-from dem import DENSITY_2D, GAP_M, LAYER_SCRIPT, REPO, by_id, grain_mass, open_scene
+from dem import GAP_M, LAYER_SCRIPT, REPO, by_id, grain_mass, open_scene
 
 G = 9.81
 GAMMA = 0.25
@@ -152,7 +152,7 @@ fix fric all plate_friction {args}
 
 
 def test_fix_order_is_enforced(tmp_path):
-    with open_scene(tmp_path, [0.0], [0.0], R) as lmp:
+    with open_scene(tmp_path, [0.0], [0.0], R):   # writes scene.data
         pass
     script = tmp_path / "order.in"
     script.write_text(f"""

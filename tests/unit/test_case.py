@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from coupling.config import read_toml
 from coupling.errors import UserError
 from coupling.run.case import load_case
 from coupling.run.driver import interval_steps
