@@ -2,7 +2,7 @@
 stiffness x 5 (the paper's own check, dt scaled to keep the contact resolved), with the time
 step and the coupling interval halved, and with the pressure grid refined, side by side.
 
-    .venv/bin/python bench/convergence_quickstart.py [--case cases/quickstart] [--duration 0.06]
+    .venv/bin/python bench/convergence_quickstart.py [--case cases/quickstart] [--duration S]
 
 Also the adaptive coupling interval: 4x the allowed grain travel per interval, and fixed
 25-step intervals. Prints r_i, r_c, A_i, A_c, regime, grains removed at the end of each run,
@@ -28,7 +28,7 @@ from coupling.run.driver import run_injection  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", default=str(Path(__file__).resolve().parents[1] / "cases" / "quickstart"))
-    ap.add_argument("--duration", type=float, default=0.06, help="simulated time [s]")
+    ap.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the case's)")
     args = ap.parse_args()
     base = load_case(args.case)
     nm = base.numerics
@@ -42,8 +42,9 @@ def main() -> None:
         "travel x 4 (intervals)": {"max_travel_per_coupling": 4 * nm.max_travel_per_coupling},
         "fixed 25-step intervals": {"steps_per_coupling": 25, "min_steps_per_coupling": 25},
     }
-    out = {"output": {"vtk": False, "figures": False, "progress": False},
-           "injection": {"duration_s": args.duration}}
+    out = {"output": {"vtk": False, "figures": False, "progress": False}}
+    if args.duration is not None:
+        out["injection"] = {"duration_s": args.duration}
     packing = None
     rows = []
     for name, numerics in variants.items():
@@ -55,7 +56,8 @@ def main() -> None:
         rows.append((name, case.numerics, s))
         print(f"done: {name} ({s['wall_time_s']} s)", file=sys.stderr, flush=True)
     ref = rows[0][2]["r_i_m"]
-    print(f"case {base.name}, t = {args.duration} s, overpressure {base.injection.overpressure_pa} Pa")
+    duration = base.injection.duration_s if args.duration is None else args.duration
+    print(f"case {base.name}, t = {duration} s, overpressure {base.injection.overpressure_pa} Pa")
     print(f"{'variant':<24}{'kn N/m':>8}{'dt s':>10}{'max int. s':>12}{'h mm':>6}{'travel':>7}{'regime':>7}"
           f"{'r_i mm':>8}{'dr_i/r_i':>9}{'r_c mm':>8}{'A_i cm2':>9}{'A_c cm2':>9}{'removed':>8}{'intervals':>10}{'wall s':>8}")
     for name, n, s in rows:
