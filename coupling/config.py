@@ -118,6 +118,15 @@ def from_table(cls: type[T], table: Mapping[str, Any] | None, where: str) -> T:
         raise UserError(f"{where}: {exc}") from None
 
 
+def require_positive(obj: Any, *names: str) -> None:
+    """For a parameter dataclass's __post_init__: each named field is a positive finite
+    number (bool refused); ValueError naming the field otherwise."""
+    for name in names:
+        v = getattr(obj, name)
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+
+
 def to_table(obj: Any) -> dict[str, Any]:
     """The dataclass as a plain dict (for writing the resolved configuration)."""
     out = {}

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
-from coupling.config import from_table, read_toml
+from coupling.config import from_table, read_toml, require_positive
 from coupling.errors import UserError
 
 #: Density of the glass beads [kg/m^3] (common conventions).
@@ -25,13 +25,6 @@ RHO_GLASS_KG_M3 = 2600.0
 G_M_S2 = 9.81
 
 METHODS = ("rain", "geometric")
-
-
-def _positive(obj: Any, *names: str) -> None:
-    for name in names:
-        v = getattr(obj, name)
-        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive finite number, got {v!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,7 +47,7 @@ class CellParams:
     gap_m: float = 1e-3
 
     def __post_init__(self) -> None:
-        _positive(self, "r_in_m", "r_out_m", "gap_m")
+        require_positive(self, "r_in_m", "r_out_m", "gap_m")
         if self.r_in_m >= self.r_out_m:
             raise ValueError(f"r_in_m={self.r_in_m} must be smaller than r_out_m={self.r_out_m}")
 
@@ -136,8 +129,8 @@ class PackingParams:
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.d_mean_m is not None:
-            _positive(self, "d_mean_m")
-        _positive(self, "d_ratio", "target_fraction_2d", "restitution", "overlap_ratio",
+            require_positive(self, "d_mean_m")
+        require_positive(self, "d_ratio", "target_fraction_2d", "restitution", "overlap_ratio",
                   "steps_per_collision", "settle_ke_ratio", "max_settle_time_s", "top_margin_d")
         if self.d_ratio < 1.0:
             raise ValueError(f"d_ratio = d_max/d_min must be >= 1, got {self.d_ratio!r}")

@@ -24,18 +24,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from coupling.config import dump_toml, from_table, read_toml, to_table
+from coupling.config import dump_toml, from_table, read_toml, require_positive, to_table
 from coupling.errors import UserError
 from coupling.measure import MeasureParams
 from coupling.prepare.params import CellParams, PackingParams
 from coupling.pressure import GasParams, SolverParams
-
-
-def _positive(obj, *names):
-    for n in names:
-        v = getattr(obj, n)
-        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{n} must be a positive finite number, got {v!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,7 +48,7 @@ class InjectionParams:
     packing_dir: str | None = None
 
     def __post_init__(self):
-        _positive(self, "duration_s", "p_atm_pa")
+        require_positive(self, "duration_s", "p_atm_pa")
         if not (math.isfinite(self.overpressure_pa) and self.overpressure_pa >= 0):
             raise ValueError(f"overpressure_pa must be >= 0 Pa, got {self.overpressure_pa!r}")
 
@@ -72,7 +65,7 @@ class AirParams:
     air_density_atm_kg_m3: float = 1.204
 
     def __post_init__(self):
-        _positive(self, "viscosity_pa_s", "bead_radius_m", "air_density_atm_kg_m3")
+        require_positive(self, "viscosity_pa_s", "bead_radius_m", "air_density_atm_kg_m3")
         if not 0 < self.rho_min_3d < 1:
             raise ValueError(f"rho_min_3d must lie in (0, 1), got {self.rho_min_3d!r}")
 
@@ -88,7 +81,7 @@ class GrainParams:
     rho_glass_kg_m3: float = 2600.0
 
     def __post_init__(self):
-        _positive(self, "rho_glass_kg_m3")
+        require_positive(self, "rho_glass_kg_m3")
 
     def liggghts_density(self, gap_m: float) -> float:
         return 2.0 / 3.0 * self.rho_glass_kg_m3 * gap_m
@@ -160,7 +153,7 @@ class NumericsParams:
     smoothing_passes: int = 1
 
     def __post_init__(self):
-        _positive(self, "kn_N_per_m", "dt_s", "cell_size_m", "skin_m", "drag_rho_min_2d",
+        require_positive(self, "kn_N_per_m", "dt_s", "cell_size_m", "skin_m", "drag_rho_min_2d",
                   "max_overlap_fraction")
         if not (math.isfinite(self.relax_s) and self.relax_s >= 0):
             raise ValueError(f"relax_s must be >= 0 s, got {self.relax_s!r}")
@@ -191,7 +184,7 @@ class OutputParams:
     progress: bool = True
 
     def __post_init__(self):
-        _positive(self, "snapshot_every_s")
+        require_positive(self, "snapshot_every_s")
 
 
 TABLES: dict[str, type] = {
