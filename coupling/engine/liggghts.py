@@ -80,6 +80,14 @@ def _mpi_comm_ctype():
     return ctypes.c_void_p if MPI._sizeof(MPI.Comm) == ctypes.sizeof(ctypes.c_void_p) else ctypes.c_int
 
 
+def _declare(lib, signatures) -> None:
+    """Set restype/argtypes of each C function: {name: (restype, [argtypes])}."""
+    for name, (res, args) in signatures.items():
+        fn = getattr(lib, name)
+        fn.restype = res
+        fn.argtypes = args
+
+
 def find_library() -> str:
     """Path (or soname) of libliggghts; EngineNotFound with the install hint if absent."""
     env = os.environ.get(ENV_LIBRARY)
@@ -132,10 +140,7 @@ def load_library():
         "lammps_scatter_atoms": (None, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
                                         ctypes.c_int, ctypes.c_void_p]),
     }
-    for name, (res, args) in sig.items():
-        fn = getattr(lib, name)
-        fn.restype = res
-        fn.argtypes = args
+    _declare(lib, sig)
     _lib_cache["liggghts"] = lib
     return lib
 
@@ -203,10 +208,7 @@ def load_plugin(comm=None):
         "heleshaw_screen_release": (None, [ctypes.c_void_p]),
         "heleshaw_plugin_version": (ctypes.c_char_p, []),
     }
-    for name, (res, args) in sig.items():
-        fn = getattr(lib, name)
-        fn.restype = res
-        fn.argtypes = args
+    _declare(lib, sig)
     _lib_cache["plugin"] = lib
     return lib
 

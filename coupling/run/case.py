@@ -260,6 +260,13 @@ def load_case(path: str | Path, overrides: dict[str, dict[str, Any]] | None = No
     return case
 
 
+def contact_time_s(r_min_m: float, density_2d: float, kn_N_per_m: float) -> float:
+    """Duration [s] of a linear contact between two grains of radius r_min_m:
+    pi sqrt(m_eff / kn), m_eff = m/2, m = pi r^2 density (LIGGGHTS 2D mass)."""
+    m = math.pi * r_min_m ** 2 * density_2d
+    return math.pi * math.sqrt(0.5 * m / kn_N_per_m)
+
+
 def _check_consistency(case: Case, file: Path) -> None:
     """Checks across tables, before anything runs."""
     nm = case.numerics
@@ -270,8 +277,7 @@ def _check_consistency(case: Case, file: Path) -> None:
     d_mean = case.packing.d_mean_m if getattr(case.packing, "d_mean_m", None) else case.cell.gap_m
     ratio = getattr(case.packing, "d_ratio", 2.0)
     d_min = 2.0 * d_mean / (1.0 + ratio)
-    m_min = math.pi * (0.5 * d_min) ** 2 * case.grains.liggghts_density(case.cell.gap_m)
-    t_contact = math.pi * math.sqrt(0.5 * m_min / nm.kn_N_per_m)
+    t_contact = contact_time_s(0.5 * d_min, case.grains.liggghts_density(case.cell.gap_m), nm.kn_N_per_m)
     if nm.dt_s > t_contact / 10.0:
         raise UserError(f"{file} [numerics]: dt_s={nm.dt_s:g} s does not resolve the contact time "
                         f"{t_contact:.3g} s of the smallest grains (kn_N_per_m={nm.kn_N_per_m:g}); "

@@ -59,7 +59,7 @@ from coupling.io import TimeseriesWriter, write_json_atomic, write_snapshot, wri
 from coupling.io.snapshots import Snapshot
 from coupling.measure import MEASURE_UNITS, Measurer, summarize_series
 from coupling.pressure import PressureSolver, permeability_from_solid_fraction_2d
-from coupling.run.case import Case
+from coupling.run.case import Case, contact_time_s
 
 REPO = Path(__file__).resolve().parents[2]
 LAYER_SCRIPT = REPO / "liggghts_inputs" / "hele_shaw_layer.in"
@@ -328,8 +328,7 @@ def interval_steps(nm, h_m: float, v_max_m_s: float) -> int:
 
 
 def _check_time_step(case: Case, r_m: np.ndarray, density: float) -> None:
-    m_min = math.pi * float(r_m.min()) ** 2 * density
-    t_contact = math.pi * math.sqrt(0.5 * m_min / case.numerics.kn_N_per_m)
+    t_contact = contact_time_s(float(r_m.min()), density, case.numerics.kn_N_per_m)
     if case.numerics.dt_s > t_contact / 10.0:
         raise UserError(f"[numerics] dt_s={case.numerics.dt_s:g} s does not resolve the contact time "
                         f"{t_contact:.3g} s of the smallest grains of this packing; use dt_s <= {t_contact / 10:.3g}")
