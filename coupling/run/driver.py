@@ -15,11 +15,16 @@ when grains move fast, see ``interval_steps``):
 5. grains beyond the open rim are removed and counted;
 6. at snapshot times: measures, snapshot, VTK, time-series row (rank 0 writes).
 
-With ``overlap_pressure`` (default) rank 0 solves the pressure of interval k on a second
-thread while LIGGGHTS runs interval k (LIGGGHTS runs in C without the GIL, so the two use
-two cores); the drag of interval k + 1 then uses it. The drag thus lags the pressure by one
-interval from the second interval on (the first waits for its own pressure, so that the
-sharp initial front at the inlet does not kick the grains).
+Time pairing of the gas equation: the pressure P(t_k) is advanced from P(t_{k-1}) over the
+interval [t_{k-1}, t_k] that has just ended, with the solid fractions at its two ends and
+ITS length, so that the storage term d(phi P)/dt of eq. 2 divides each porosity change by
+the time it took (intervals vary: the travel limit, landing on snapshots). The first
+pressure, P(t_0), is the frozen-grain solve over the first interval (the valve opens one
+interval before t = 0, so that the sharp initial front at the inlet does not kick the
+grains). Without ``overlap_pressure`` the drag of interval k uses P(t_k). With it (default)
+rank 0 solves P(t_k) on a second thread while LIGGGHTS runs interval k (LIGGGHTS runs in C
+without the GIL, so the two use two cores), and the drag of interval k uses P(t_{k-1}):
+the drag lags the pressure by one interval.
 
 The drag is explicit over the interval (computed from the grains at its start), so the
 interval is shortened until the fastest grain moves at most ``max_travel_per_coupling``
@@ -181,7 +186,8 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
             "data_file": data_file, "kn_N_per_m": repr(nm.kn_N_per_m), "gamman_per_s": repr(nm.gamman_per_s),
             "dt_s": repr(nm.dt_s), "skin_m": repr(nm.skin_m), "gamma": repr(case.friction.gamma),
             "lambda": repr(case.friction.janssen_lambda), "gap_m": repr(cell.gap_m),
-            "gravity_m_s2": repr(case.friction.gravity_m_s2), "stress_every": case.friction.stress_every})
+            "gravity_m_s2": repr(case.friction.gravity_m_s2), "stress_every": case.friction.stress_every,
+            "stress_volume": case.friction.stress_volume})
         lmp.file(LAYER_SCRIPT)
         # the open rim: grains whose centre passed it are removed (paper section II)
         lmp.command(f"region beyond_rim cylinder z 0 0 {cell.r_out_m!r} INF INF side out units box")
@@ -215,6 +221,8 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         step = 0                 # DEM steps since the valve opened
         k = 0                    # coupling intervals done
         pending = None           # pressure solve running beside LIGGGHTS (overlap_pressure)
+        fields_prev = None       # grid fields at the start of the last interval
+        last_interval = 0.0      # its length [s]
         while True:
             t_s = step * nm.dt_s
             # --- grains -> grid -------------------------------------------------------
@@ -237,12 +245,20 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 # solid velocity in the gas equation: vanishes where there is no medium
                 fields = (rho2d, *carrier_velocity(grid, rho2d, ux, uy, nm.drag_rho_min_2d))
                 timers.deposit_s += time.perf_counter() - tc
-            if pending is not None:          # P(t_k), solved while LIGGGHTS ran the last interval
+            if pending is not None:          # P(t_{k-1}), solved while LIGGGHTS ran the last interval
                 tc = time.perf_counter()
                 pressure = pending.result()
                 pending = None
                 timers.pressure_s += time.perf_counter() - tc
-            if couple and nm.overlap_pressure and k > 0:
+            if couple and k > 0 and not nm.overlap_pressure:
+                # P(t_k) from P(t_{k-1}) over the interval that just ended: the porosity
+                # change of that interval divided by ITS length (eq. 2, storage term)
+                tc = time.perf_counter()
+                if rank == 0:
+                    pressure = solver.step(pressure, fields[0], fields[1], fields[2], last_interval,
+                                           solid_fraction_old_2d=fields_prev[0])
+                timers.pressure_s += time.perf_counter() - tc
+            if couple and k > 0:
                 pressure = comm.bcast(pressure, root=0)
             done = step >= total_steps
             if write_outputs and (step % snap_steps == 0 or done):
@@ -263,12 +279,15 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
             interval = steps * nm.dt_s
             # --- gas pressure (rank 0), broadcast ------------------------------------------
             if couple:
-                tc = time.perf_counter()
-                if rank == 0 and (k == 0 or not nm.overlap_pressure):
-                    pressure = solver.step(pressure, fields[0], fields[1], fields[2], interval)
-                if k == 0 or not nm.overlap_pressure:
+                if k == 0:
+                    # P(t_0): the valve opened one interval before t = 0, the grains held still
+                    # meanwhile, so that the sharp initial front at the inlet does not kick them
+                    tc = time.perf_counter()
+                    if rank == 0:
+                        pressure = solver.step(pressure, fields[0], fields[1], fields[2], interval,
+                                               solid_fraction_old_2d=fields[0])
                     pressure = comm.bcast(pressure, root=0)
-                timers.pressure_s += time.perf_counter() - tc
+                    timers.pressure_s += time.perf_counter() - tc
                 # --- grid -> grains: the drag of eq. (4) ---------------------------------
                 tc = time.perf_counter()
                 fx, fy = drag_forces(grid, pressure, fields[0], x[:, 0], x[:, 1], r, cell.gap_m,
@@ -281,9 +300,12 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 ext[:, 1] = fy
             # --- DEM over the interval ----------------------------------------------------
             if couple and rank == 0 and nm.overlap_pressure and k > 0:
-                # the pressure at the end of this interval, on the other core while LIGGGHTS
-                # runs (ctypes releases the GIL); the drag of the next interval uses it
-                pending = executor.submit(solver.step, pressure, fields[0], fields[1], fields[2], interval)
+                # P(t_k) from P(t_{k-1}) over the interval that just ended (its porosity change
+                # over its own length), on the other core while LIGGGHTS runs this interval
+                # (ctypes releases the GIL); the drag of the next interval uses it
+                pending = executor.submit(solver.step, pressure, fields[0], fields[1], fields[2], last_interval,
+                                          solid_fraction_old_2d=fields_prev[0])
+            fields_prev, last_interval = fields, interval
             tc = time.perf_counter()
             lmp.command(f"run {steps}" + ("" if need_setup else " pre no post no"))
             need_setup = False
