@@ -8,14 +8,18 @@
      S_i     = -(s_xx + s_yy)/2        from compute stress/atom (pair part),
                                        units of stress x volume, >= 0 when
                                        the grain is compressed
-     P_par_i = S_i / (pi r_i^2 d)      mean in-plane pressure over the grain's
-                                       column volume V_i = pi r_i^2 d
-     B_i     = gamma (lambda P_par_i + m_i g / (pi r_i^2)) * pi r_i^2
-             = gamma (lambda S_i / d + m_i g)                          eq. (1)
+     P_par_i = S_i / V_i               mean in-plane pressure over the grain
+                                       volume V_a of eq. (5): keyword volume,
+                                       'column' V_i = pi r_i^2 d (default) or
+                                       'sphere' V_i = (4/3) pi r_i^3
+     B_i     = gamma (lambda P_par_i + m_i g / (pi r_i^2)) * pi r_i^2  eq. (1)
 
    i.e. eq. (1) per unit plate area times the plate area pi r_i^2 that the
-   grain's column covers. The area cancels: the bound depends only on the
-   stress x volume S_i, the gap and the column weight m_i g.
+   grain's column covers. With 'column' the area cancels, B_i = gamma
+   (lambda S_i / d + m_i g); 'sphere' (the literal "grain volume" of a grain
+   of diameter d) gives the stress term 3 d / (4 r_i) times that, 1.5x for
+   r_i = d/2. The paper leaves V_a open; the continuum Janssen reading (plate
+   stress lambda times the in-plane stress of the layer) is 'column'.
 
    Time stepping. LIGGGHTS integrates with velocity Verlet: in post_force
    the velocity is the half-step v(n-1/2) and the force f(n) set here moves
@@ -73,7 +77,7 @@ static double parse_number(Error *error, Fix *fix, const char *key, const char *
 
 FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   Fix(lmp, narg, arg),
-  gamma_(-1.0), lambda_(-1.0), gap_(-1.0), gravity_(9.81), every_(1),
+  gamma_(-1.0), lambda_(-1.0), gap_(-1.0), gravity_(9.81), every_(1), sphere_(0),
   id_stress_(NULL), own_stress_(0), stress_(NULL), peratom_(NULL),
   totals_reduced_(0)
 {
@@ -85,9 +89,10 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   while (iarg < narg) {
     const char *key = arg[iarg];
     if (strcmp(key, "gamma") && strcmp(key, "lambda") && strcmp(key, "gap") &&
-        strcmp(key, "gravity") && strcmp(key, "stress") && strcmp(key, "every")) {
+        strcmp(key, "gravity") && strcmp(key, "stress") && strcmp(key, "every") &&
+        strcmp(key, "volume")) {
       snprintf(msg, sizeof(msg),
-               "unknown keyword '%s' (expected gamma, lambda, gap, gravity, stress or every)", key);
+               "unknown keyword '%s' (expected gamma, lambda, gap, gravity, stress, every or volume)", key);
       error->fix_error(FLERR, this, msg);
     }
     if (iarg + 1 >= narg) {
@@ -103,6 +108,13 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
         error->fix_error(FLERR, this, msg);
       }
       every_ = (int) n;
+    } else if (strcmp(key, "volume") == 0) {
+      if (strcmp(value, "column") == 0) sphere_ = 0;
+      else if (strcmp(value, "sphere") == 0) sphere_ = 1;
+      else {
+        snprintf(msg, sizeof(msg), "'volume' must be column or sphere, got '%s'", value);
+        error->fix_error(FLERR, this, msg);
+      }
     } else if (strcmp(key, "stress") == 0) {
       delete [] id_stress_;
       id_stress_ = new char[strlen(value) + 1];
@@ -276,14 +288,17 @@ void FixPlateFriction::apply(double dt_kick, int fresh_stress)
     // eq. (5)-(6): stress x volume of the contacts; only compression loads the plates.
     // Between refreshes (keyword every) the last value, kept in the per-atom output
     // that migrates with the atom, is used.
+    const double vol = sphere_ ? 4.0 / 3.0 * M_PI * r * r * r : M_PI * r * r * gap_;   // V_a, eq. (5)
     double svol;
     if (s) {
       svol = -0.5 * (s[i][0] + s[i][1]);
       if (svol < 0.0) svol = 0.0;
     } else {
-      svol = out[COL_PPAR] * (M_PI * r * r * gap_);
+      svol = out[COL_PPAR] * vol;
     }
-    const double bound = gamma_ * (lambda_ * svol / gap_ + m * gravity_);   // eq. (1)
+    // P_par times the column's plate area pi r^2 (for a column: S / d)
+    const double stress_force = sphere_ ? svol * 0.75 / r : svol / gap_;
+    const double bound = gamma_ * (lambda_ * stress_force + m * gravity_);   // eq. (1)
 
     // force that brings the grain to rest at the next half step
     const double sx = f[i][0] + m * v[i][0] * inv_dt;
@@ -310,7 +325,7 @@ void FixPlateFriction::apply(double dt_kick, int fresh_stress)
       sliding = 1.0;
     }
 
-    out[COL_PPAR] = svol / (M_PI * r * r * gap_);
+    out[COL_PPAR] = svol / vol;
     out[COL_FX] = ffx;
     out[COL_FY] = ffy;
     out[COL_BOUND] = bound;

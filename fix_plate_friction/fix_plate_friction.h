@@ -45,6 +45,7 @@ class FixPlateFriction : public Fix {
   double gap_;          // plate gap d [length]
   double gravity_;      // gravity normal to the plates [length/time^2]
   int every_;           // refresh the stress every this many steps
+  int sphere_;          // V_a of eq. (5): 0 column pi r^2 d, 1 sphere (4/3) pi r^3
 
   char *id_stress_;     // compute stress/atom used for P_par
   int own_stress_;      // 1 if this fix created that compute

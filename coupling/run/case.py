@@ -91,12 +91,20 @@ class GrainParams:
 class FrictionParams:
     """Plate friction, eq. (1): gamma (Coulomb), janssen_lambda (lambda of eq. 1; 'lambda' is
     a Python keyword), gravity_m_s2 normal to the plates, stress_every: refresh the grain
-    stress every N DEM steps (fix plate_friction keyword every)."""
+    stress every N DEM steps (fix plate_friction keyword every).
+
+    stress_volume : the volume V_a of eq. (5) that turns a grain's contact virial into its
+        in-plane stress P_par (the paper leaves it open): "column" (pi r^2 d, the grain's
+        share of the layer; the plate stress is then lambda times the layer's in-plane
+        stress, Janssen's continuum reading) or "sphere" ((4/3) pi r^3, the literal volume
+        of a grain of diameter ~ d; 1.5x the stress friction of "column" for r = d/2).
+    """
 
     gamma: float = 0.25
     janssen_lambda: float = 1.0
     gravity_m_s2: float = 9.81
     stress_every: int = 1
+    stress_volume: str = "column"
 
     def __post_init__(self):
         for n in ("gamma", "janssen_lambda", "gravity_m_s2"):
@@ -105,6 +113,8 @@ class FrictionParams:
                 raise ValueError(f"{n} must be >= 0, got {v!r}")
         if self.stress_every < 1:
             raise ValueError(f"stress_every must be >= 1, got {self.stress_every!r}")
+        if self.stress_volume not in ("column", "sphere"):
+            raise ValueError(f"stress_volume must be \"column\" or \"sphere\", got {self.stress_volume!r}")
 
 
 @dataclass(frozen=True, kw_only=True)

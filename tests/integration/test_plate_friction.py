@@ -83,12 +83,14 @@ def test_sliding_grain_decelerates_at_gamma_g_and_stops_where_theory_says(tmp_pa
         assert abs(lmp.x[0, 1]) == 0.0
 
 
-@pytest.mark.parametrize("every", [1, 4])
-def test_janssen_screening_along_a_loaded_chain(tmp_path, every):
+@pytest.mark.parametrize("every, volume", [(1, "column"), (4, "column"), (1, "sphere")])
+def test_janssen_screening_along_a_loaded_chain(tmp_path, every, volume):
     """A line of grains pushed at one end against a fixed grain: with the friction fully
     mobilised, eq. (1) with the stress of eq. (6) makes the contact force decay as
     exp(-x/L). Continuum: L = 2 d / (gamma lambda) (P_par = sigma_xx/2 in a line);
-    discrete, per grain of diameter 2r: F_k+1/F_k = (1-q)/(1+q), q = gamma lambda r/(2d)."""
+    discrete, per grain of diameter 2r: F_k+1/F_k = (1-q)/(1+q), q = gamma lambda r/(2d).
+    With ``volume sphere`` (V_a = 4/3 pi r^3 instead of pi r^2 d) the stress friction is
+    3 d / (4 r) = 1.5 times larger here: q and 1/L scale by that factor."""
     n, lam = 41, 1.0
     x = np.arange(n) * 2 * R
     types = np.ones(n, int)
@@ -101,7 +103,7 @@ def test_janssen_screening_along_a_loaded_chain(tmp_path, every):
             variable push equal ramp(0.0,{F0})
             fix push head addforce v_push 0.0 0.0
             unfix fric
-            fix fric mobile plate_friction gamma {GAMMA} lambda {lam} gap {GAP_M} gravity 0.0 every {every}
+            fix fric mobile plate_friction gamma {GAMMA} lambda {lam} gap {GAP_M} gravity 0.0 every {every} volume {volume}
             unfix integ
             fix integ mobile nve/sphere
             unfix e2d
@@ -116,9 +118,10 @@ def test_janssen_screening_along_a_loaded_chain(tmp_path, every):
     sel = slice(2, 30)                               # interior contacts with force >> noise
     slope, _ = np.polyfit(xc[sel], np.log(force[sel]), 1)
     L_fit = -1.0 / slope
-    q = GAMMA * lam * R / (2 * GAP_M)
+    factor = 3 * GAP_M / (4 * R) if volume == "sphere" else 1.0
+    q = factor * GAMMA * lam * R / (2 * GAP_M)
     L_discrete = -2 * R / np.log((1 - q) / (1 + q))
-    L_continuum = 2 * GAP_M / (GAMMA * lam)
+    L_continuum = 2 * GAP_M / (factor * GAMMA * lam)
     # measured here: L_fit = 7.98961 mm, L_discrete = 7.98957 mm, L_continuum = 8 mm
     assert abs(L_fit / L_discrete - 1) < 1e-3, (L_fit, L_discrete)
     assert abs(L_fit / L_continuum - 1) < 5e-3, (L_fit, L_continuum)
@@ -132,6 +135,7 @@ def test_janssen_screening_along_a_loaded_chain(tmp_path, every):
     ("gamma abc lambda 1 gap 0.001", "value of 'gamma' must be a number"),
     ("gamma 0.25 lambda 1 gap", "keyword 'gap' needs a value"),
     ("gamma 0.25 lambda 1 gap 0.001 every 0", "'every' must be an integer >= 1"),
+    ("gamma 0.25 lambda 1 gap 0.001 volume cube", "'volume' must be column or sphere"),
 ])
 def test_bad_arguments_give_a_liggghts_error_naming_them(tmp_path, args, message):
     script = tmp_path / "bad.in"
