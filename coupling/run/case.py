@@ -40,12 +40,17 @@ class InjectionParams:
     p_atm_pa : atmospheric pressure at the rim [Pa].
     packing_dir : optional folder of a prepared packing (relative to the case file); when
         absent the packing is prepared (or reused) in ``cases/<name>/packing``.
+    stop_when_settled : end the run before ``duration_s`` at the first snapshot where an
+        empty finger has broken through to the rim, or where the empty structure has not
+        grown for ``[measure] stable_window_s`` and at most 0.1 % of the grains still slide
+        (summary.json says which: end_reason = duration, settled or breakthrough).
     """
 
     overpressure_pa: float
     duration_s: float = 0.3
     p_atm_pa: float = 101325.0
     packing_dir: str | None = None
+    stop_when_settled: bool = True
 
     def __post_init__(self):
         require_positive(self, "duration_s", "p_atm_pa")

@@ -74,6 +74,7 @@ EXTRA_UNITS = {
     "t_s": "s", "p_inlet_pa": "Pa", "p_mid_pa": "Pa", "n_grains": "1", "n_removed": "1",
     "gas_in_m3_s": "m^3/s", "gas_out_m3_s": "m^3/s", "n_sliding": "1", "ke_J": "J",
     "v_max_m_s": "m/s", "max_overlap_frac": "1", "newton_iterations": "1", "wall_s": "s",
+    "gas_in_total_m3": "m^3", "gas_out_total_m3": "m^3", "gas_excess_m3": "m^3",
 }
 
 
@@ -222,6 +223,8 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         k = 0                    # coupling intervals done
         pending = None           # pressure solve running beside LIGGGHTS (overlap_pressure)
         fields_prev = None       # grid fields at the start of the last interval
+        end_reason = "duration"  # why the run ended: duration, settled or breakthrough
+        gas = GasBudget()
         last_interval = 0.0      # its length [s]
         while True:
             t_s = step * nm.dt_s
@@ -247,7 +250,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 timers.deposit_s += time.perf_counter() - tc
             if pending is not None:          # P(t_{k-1}), solved while LIGGGHTS ran the last interval
                 tc = time.perf_counter()
-                pressure = pending.result()
+                pressure = gas.record(*pending.result())
                 pending = None
                 timers.pressure_s += time.perf_counter() - tc
             if couple and k > 0 and not nm.overlap_pressure:
@@ -255,8 +258,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 # change of that interval divided by ITS length (eq. 2, storage term)
                 tc = time.perf_counter()
                 if rank == 0:
-                    pressure = solver.step(pressure, fields[0], fields[1], fields[2], last_interval,
-                                           solid_fraction_old_2d=fields_prev[0])
+                    pressure = gas.record(*gas_step(solver, pressure, fields, fields_prev, last_interval))
                 timers.pressure_s += time.perf_counter() - tc
             if couple and k > 0:
                 pressure = comm.bcast(pressure, root=0)
@@ -264,11 +266,14 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
             if write_outputs and (step % snap_steps == 0 or done):
                 to = time.perf_counter()
                 row, measurer, ts = _output(case, lmp, comm, grid, run_dir, snap_index, t_s, pressure, fields,
-                                            solver, measurer, ts, n_removed, n_initial, t_wall0)
+                                            solver, measurer, ts, n_removed, n_initial, t_wall0, gas)
                 snap_index += 1
                 if rank == 0:
                     rows.append(row)
                     progress.update(t_s, row.get("r_i_m", float("nan")), n_removed, row.get("regime"))
+                if not done and case.injection.stop_when_settled:
+                    end_reason = comm.bcast(settled_reason(rows, case) if rank == 0 else None, root=0)
+                    done = end_reason != "duration"
                 timers.output_s += time.perf_counter() - to
             if done:
                 break
@@ -284,8 +289,8 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                     # meanwhile, so that the sharp initial front at the inlet does not kick them
                     tc = time.perf_counter()
                     if rank == 0:
-                        pressure = solver.step(pressure, fields[0], fields[1], fields[2], interval,
-                                               solid_fraction_old_2d=fields[0])
+                        gas.initial_m3 = solver.gas_content_m3(pressure, fields[0])
+                        pressure = gas.record(*gas_step(solver, pressure, fields, fields, interval))
                     pressure = comm.bcast(pressure, root=0)
                     timers.pressure_s += time.perf_counter() - tc
                 # --- grid -> grains: the drag of eq. (4) ---------------------------------
@@ -303,8 +308,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 # P(t_k) from P(t_{k-1}) over the interval that just ended (its porosity change
                 # over its own length), on the other core while LIGGGHTS runs this interval
                 # (ctypes releases the GIL); the drag of the next interval uses it
-                pending = executor.submit(solver.step, pressure, fields[0], fields[1], fields[2], last_interval,
-                                          solid_fraction_old_2d=fields_prev[0])
+                pending = executor.submit(gas_step, solver, pressure, fields, fields_prev, last_interval)
             fields_prev, last_interval = fields, interval
             tc = time.perf_counter()
             lmp.command(f"run {steps}" + ("" if need_setup else " pre no post no"))
@@ -325,7 +329,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         summary = None
         if rank == 0 and write_outputs:
             summary = _finish(case, run_dir, rows, n_removed, n_initial, time.perf_counter() - t_wall0, timers,
-                              comm.Get_size(), relax)
+                              comm.Get_size(), {**relax, "end_reason": end_reason})
         n_now = lmp.natoms
         summary = comm.bcast(summary, root=0)
     finally:
@@ -336,6 +340,61 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         raise NumericalError(f"grains not conserved: {n_now} in the cell + {n_removed} removed "
                              f"!= {n_initial} at the start (lost atoms)")
     return RunResult(run_dir=run_dir, summary=summary or {}, timers=timers)
+
+
+def gas_step(solver, pressure, fields, fields_old, dt_s):
+    """P at the end of one interval of ``dt_s`` [s] whose solid fraction went from
+    ``fields_old[0]`` to ``fields[0]`` (solid velocity ``fields[1:]`` at its end), the gas
+    that came in at the inlet and left at the rim over it, and the gas then in the layer
+    (volumes at P_atm [m^3])."""
+    P = solver.step(pressure, fields[0], fields[1], fields[2], dt_s, solid_fraction_old_2d=fields_old[0])
+    flux = solver.stats.flux
+    return P, flux.inlet_m3_s * dt_s, flux.rim_m3_s * dt_s, solver.gas_content_m3(P, fields[0])
+
+
+@dataclass
+class GasBudget:
+    """Gas over the run, as volume at P_atm [m^3]: what came in at the inlet, what left at the
+    rim (summed over the solved intervals) and what was in the layer at t = 0, so that the
+    gas in the layer at any time can be checked against initial + in - out."""
+
+    initial_m3: float = 0.0
+    in_m3: float = 0.0
+    out_m3: float = 0.0
+
+    stored_m3: float = 0.0
+
+    def record(self, pressure, in_m3, out_m3, stored_m3):
+        self.in_m3 += in_m3
+        self.out_m3 += out_m3
+        self.stored_m3 = stored_m3
+        return pressure
+
+    @property
+    def excess_m3(self) -> float:
+        """Gas in the layer minus (initial + in - out): what the discretisation lost (> 0: made)."""
+        return self.stored_m3 - (self.initial_m3 + self.in_m3 - self.out_m3)
+
+
+#: A settled layer: at most this fraction of the grains still sliding on the plates.
+SETTLED_SLIDING_FRACTION = 1e-3
+
+
+def settled_reason(rows, case: Case) -> str:
+    """Why a run may stop at its last snapshot: "breakthrough" (an empty finger joins the
+    inlet to the rim: regime 4, paper III), "settled" (the empty structure has not grown for
+    ``[measure] stable_window_s``, paper's "stabilized", and at most 0.1 % of the grains
+    still slide: the rest of the layer is at rest), else "duration" (go on)."""
+    last = rows[-1]
+    if last.get("breakthrough"):
+        return "breakthrough"
+    if len(rows) < 2 or last.get("regime") == 1 and last["t_s"] < case.measure.stable_window_s:
+        return "duration"
+    series = summarize_series(rows, case.measure, case.cell.r_out_m)
+    sliding = last.get("n_sliding", 0) / max(1, last.get("n_grains", 1))
+    if math.isfinite(series["t_stable_s"]) and sliding <= SETTLED_SLIDING_FRACTION:
+        return "settled"
+    return "duration"
 
 
 def interval_steps(nm, h_m: float, v_max_m_s: float) -> int:
@@ -391,7 +450,7 @@ def max_overlap_fraction(x, y, r) -> float:
 
 
 def _output(case, lmp, comm, grid, run_dir, index, t_s, pressure, fields, solver, measurer, ts,
-            n_removed, n_initial, t_wall0):
+            n_removed, n_initial, t_wall0, gas):
     grains = _gather_grains(lmp, comm)
     n_sliding = lmp.fix_scalar("fric")
     if comm.Get_rank() != 0:
@@ -428,6 +487,10 @@ def _output(case, lmp, comm, grid, run_dir, index, t_s, pressure, fields, solver
         flux = solver.boundary_fluxes(pressure, fields[0], fields[1], fields[2])
         row["gas_in_m3_s"] = flux.inlet_m3_s
         row["gas_out_m3_s"] = flux.rim_m3_s
+        # the budget of the solved pressure (with overlap_pressure one interval behind t_s)
+        row["gas_in_total_m3"] = gas.in_m3
+        row["gas_out_total_m3"] = gas.out_m3
+        row["gas_excess_m3"] = gas.excess_m3
         row["p_mid_pa"] = float(solver.pressure_at_radius(pressure, 0.5 * (cell.r_in_m + cell.r_out_m)))
         row["newton_iterations"] = getattr(solver.stats, "newton_iterations", 0) if solver.stats else 0
     row["p_inlet_pa"] = case.injection.p_atm_pa + case.injection.overpressure_pa

@@ -76,6 +76,24 @@ def test_above_threshold_an_empty_region_opens_and_compacts_ahead(tmp_path, tiny
     assert (run_dir / "config.toml").is_file()
 
 
+@pytest.mark.parametrize("overlap", [False, True])
+def test_gas_budget_closes_while_grains_move_and_intervals_vary(tmp_path, tiny_packing, overlap):
+    """Gas conservation of the coupled run (eq. 2 in the conservative form of the solver):
+    gas in the layer = initial + in at the inlet - out at the rim, to the solver's
+    tolerance, while the grains compact and the intervals vary (travel limit, landing on
+    snapshots every 1.3 ms: lengths that are not multiples of the interval), with and
+    without the pressure solved beside LIGGGHTS."""
+    kw = dict(injection={"overpressure_pa": 70.0, "duration_s": 0.01},
+              numerics={"overlap_pressure": overlap}, output={"snapshot_every_s": 0.0013})
+    result, run_dir, case = run_case(tmp_path, tiny_packing, **kw)
+    ts = read_timeseries(run_dir / "timeseries.csv")
+    moved = np.nanmax(ts["max_displacement_m"])
+    assert moved > 1e-4                                         # the grains did move
+    gas_in = ts["gas_in_total_m3"][-1]
+    assert gas_in > 0 and ts["gas_out_total_m3"][-1] > 0
+    assert np.all(np.abs(ts["gas_excess_m3"]) < 1e-4 * gas_in), ts["gas_excess_m3"]
+
+
 def test_same_case_and_seed_give_the_same_summary_twice(tmp_path, tiny_packing):
     kw = dict(injection={"overpressure_pa": 70.0, "duration_s": 0.01})
     a, _, _ = run_case(tmp_path / "a", tiny_packing, **kw)
@@ -177,3 +195,20 @@ def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing):
         a, b = one.summary[key], two[key]
         assert abs(a - b) <= 0.05 * a + case.measure.empty_pixel_m, (key, a, b)
     assert two["n_grains_final"] + two["n_grains_removed"] == two["n_grains_initial"]
+
+
+def test_a_settled_run_ends_itself_and_says_why(tmp_path, tiny_packing):
+    """Below the threshold nothing grows and no grain slides: the run stops one stable
+    window (0.05 s by default) after the start instead of running its 0.5 s, with
+    end_reason = settled; with stop_when_settled off it runs the whole duration."""
+    result, run_dir, case = run_case(tmp_path, tiny_packing, injection={"overpressure_pa": 5.0, "duration_s": 0.5},
+                                     output={"snapshot_every_s": 0.01, "figures": False, "vtk": False})
+    s = result.summary
+    assert s["end_reason"] == "settled"
+    assert s["regime"] == 1
+    assert abs(s["simulated_s"] - case.measure.stable_window_s) < 0.011
+    result, _, _ = run_case(tmp_path / "full", tiny_packing,
+                            injection={"overpressure_pa": 5.0, "duration_s": 0.07, "stop_when_settled": False},
+                            output={"snapshot_every_s": 0.01, "figures": False, "vtk": False})
+    assert result.summary["end_reason"] == "duration"
+    assert abs(result.summary["simulated_s"] - 0.07) < 1e-9
