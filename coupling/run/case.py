@@ -44,6 +44,13 @@ class InjectionParams:
         empty finger has broken through to the rim, or where the empty structure has not
         grown for ``[measure] stable_window_s`` and at most 0.1 % of the grains still slide
         (summary.json says which: end_reason = duration, settled or breakthrough).
+    initial_stress : the layer's stress when the valve opens: "none" (the prepared packing
+        as it is, stress-free: the paper's numerical preparation, IV.B) or "filling" (the
+        experiment's: the weight of the layer in the standing cell, carried to the plates
+        by the Janssen effect and locked in by their static friction when the cell is laid
+        flat; coupling/run/filling.py).
+    fill_s : longest DEM time of the standing cell for "filling" [s]; it ends earlier once
+        the plate friction holds every grain.
     """
 
     overpressure_pa: float
@@ -51,9 +58,13 @@ class InjectionParams:
     p_atm_pa: float = 101325.0
     packing_dir: str | None = None
     stop_when_settled: bool = True
+    initial_stress: str = "none"
+    fill_s: float = 0.1
 
     def __post_init__(self):
-        require_positive(self, "duration_s", "p_atm_pa")
+        require_positive(self, "duration_s", "p_atm_pa", "fill_s")
+        if self.initial_stress not in ("none", "filling"):
+            raise ValueError(f'initial_stress must be "none" or "filling", got {self.initial_stress!r}')
         if not (math.isfinite(self.overpressure_pa) and self.overpressure_pa >= 0):
             raise ValueError(f"overpressure_pa must be >= 0 Pa, got {self.overpressure_pa!r}")
 

@@ -65,6 +65,7 @@ from coupling.io.snapshots import Snapshot
 from coupling.measure import MEASURE_UNITS, Measurer, summarize_series
 from coupling.pressure import PressureSolver, permeability_from_solid_fraction_2d
 from coupling.run.case import Case, contact_time_s
+from coupling.run.filling import FROZEN_TYPE, fill_commands, wall_grains
 
 REPO = Path(__file__).resolve().parents[2]
 LAYER_SCRIPT = REPO / "liggghts_inputs" / "hele_shaw_layer.in"
@@ -167,9 +168,15 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
     margin = 4 * float(r0.max()) + 4 * nm.cell_size_m
     half = cell.r_out_m + margin
     data_file = run_dir / "initial.data"
+    filling = case.injection.initial_stress == "filling"
     if rank == 0:
         write_text_atomic(run_dir / "config.toml", case.to_toml())
-        write_data(data_file, x0, y0, r0, density, box_m=(-half, half, -half, half),
+        xd, yd, rd, types = x0, y0, r0, None
+        if filling:        # the closed rim and the plugged inlet of the standing cell
+            xw, yw, rw = wall_grains(cell.r_in_m, cell.r_out_m, float(np.median(r0)))
+            xd, yd, rd = np.concatenate([x0, xw]), np.concatenate([y0, yw]), np.concatenate([r0, rw])
+            types = np.concatenate([np.ones(x0.size, int), np.full(xw.size, FROZEN_TYPE)])
+        write_data(data_file, xd, yd, rd, density, box_m=(-half, half, -half, half), types=types,
                    title=f"heleshaw injection start, case {case.name}")
     comm.Barrier()
 
@@ -193,6 +200,11 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         # the open rim: grains whose centre passed it are removed (paper section II)
         lmp.command(f"region beyond_rim cylinder z 0 0 {cell.r_out_m!r} INF INF side out units box")
 
+        fill = {}
+        if filling:
+            tc = time.perf_counter()
+            fill = _fill_stress(lmp, case, n_initial)
+            timers.dem_s += time.perf_counter() - tc
         # --- before the valve opens: relax the residual overlaps of the preparation -------
         relax_steps = int(round(nm.relax_s / nm.dt_s))
         relaxed_steps = 0
@@ -206,7 +218,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 if lmp.fix_scalar("fric") == 0.0:
                     break
             timers.dem_s += time.perf_counter() - tc
-        relax = {"relax_time_s": relaxed_steps * nm.dt_s,
+        relax = {**fill, "relax_time_s": relaxed_steps * nm.dt_s,
                  "relax_grains_still_sliding": int(lmp.fix_scalar("fric")) if relax_steps else None}
         pressure = solver.initial_pressure() if solver is not None else None
         if couple:
@@ -374,6 +386,34 @@ class GasBudget:
     def excess_m3(self) -> float:
         """Gas in the layer minus (initial + in - out): what the discretisation lost (> 0: made)."""
         return self.stored_m3 - (self.initial_m3 + self.in_m3 - self.out_m3)
+
+
+def _fill_stress(lmp, case: Case, n_grains: int) -> dict[str, Any]:
+    """The experiment's vertical filling on the run's contacts (coupling/run/filling.py):
+    stand the cell (in-plane gravity, plates unloaded) until the plate friction holds every
+    grain, lay it flat, open the rim and the inlet. Returns what summary.json records."""
+    nm = case.numerics
+    chunk = max(1, int(round(5e-4 / nm.dt_s)))
+    lmp.external_forces("drag")[:, :] = 0.0
+    lmp.commands(fill_commands(case.friction, case.cell.gap_m, "stand"))
+    steps, first = 0, True
+    max_steps = int(round(case.injection.fill_s / nm.dt_s))
+    while steps < max_steps:
+        lmp.command(f"run {chunk}" + ("" if first else " pre no post no"))
+        first = False
+        steps += chunk
+        if lmp.fix_scalar("fric") <= SETTLED_SLIDING_FRACTION * n_grains:
+            break
+    sliding = int(lmp.fix_scalar("fric"))
+    ppar = lmp.fix_peratom("fric")[:, 0]
+    ppar_sum = lmp.comm.allreduce(float(np.sum(ppar[lmp.type == 1])) if ppar.size else 0.0)
+    lmp.commands(fill_commands(case.friction, case.cell.gap_m, "lay"))
+    lmp.command("delete_atoms group frozen compress no")
+    if lmp.natoms != n_grains:
+        raise NumericalError(f"filling: {lmp.natoms} grains after removing the ring and the plug, "
+                             f"{n_grains} before (grains crossed the ring?)")
+    return {"fill_time_s": steps * nm.dt_s, "fill_grains_still_sliding": sliding,
+            "fill_mean_p_par_pa": ppar_sum / max(1, n_grains)}
 
 
 #: A settled layer: at most this fraction of the grains still sliding on the plates.

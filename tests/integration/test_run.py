@@ -212,3 +212,24 @@ def test_a_settled_run_ends_itself_and_says_why(tmp_path, tiny_packing):
                             output={"snapshot_every_s": 0.01, "figures": False, "vtk": False})
     assert result.summary["end_reason"] == "duration"
     assert abs(result.summary["simulated_s"] - 0.07) < 1e-9
+
+
+def test_filling_stress_locks_the_weight_of_the_standing_cell_into_the_layer(tmp_path, tiny_packing):
+    """initial_stress = "filling": the cell stands (in-plane gravity, rim ring and inlet plug
+    of frozen grains, plates unloaded) until the plate friction holds every grain; the
+    Janssen stress it leaves is at least the fully mobilised one, P_par = m g /
+    (gamma lambda pi r^2) = (2/3) rho_glass d g / (gamma lambda) per grain (68 Pa here).
+    Laid flat with the rim and the inlet open, the stress relaxes within a few screening
+    lengths d / (gamma lambda) = 4 mm of the two free circles: in this 12 mm wide annulus
+    that is everywhere, so only the full-scale cell keeps it (docs/validation.md); here the
+    run must go on as before: below the threshold no grain moves."""
+    result, run_dir, case = run_case(tmp_path, tiny_packing,
+                                     injection={"overpressure_pa": 5.0, "duration_s": 0.01,
+                                                "initial_stress": "filling"})
+    s = result.summary
+    fr = case.friction
+    janssen = 2 / 3 * case.grains.rho_glass_kg_m3 * case.cell.gap_m * fr.gravity_m_s2 / (fr.gamma * fr.janssen_lambda)
+    assert 0.8 * janssen < s["fill_mean_p_par_pa"] < 5 * janssen, (s["fill_mean_p_par_pa"], janssen)
+    assert s["fill_grains_still_sliding"] <= 0.01 * s["n_grains_initial"]
+    assert s["regime"] == 1 and s["n_grains_removed"] == 0
+    assert list(read_snapshots(run_dir))[-1].n_grains == s["n_grains_initial"]   # ring and plug removed
