@@ -50,7 +50,9 @@ class InjectionParams:
         by the Janssen effect and locked in by their static friction when the cell is laid
         flat; coupling/run/filling.py).
     fill_s : longest DEM time of the standing cell for "filling" [s]; it ends earlier once
-        the plate friction holds every grain.
+        the gravity has reached g and the plate friction holds every grain.
+    fill_ramp_s : time over which the in-plane gravity of the standing cell grows from 0 to
+        g [s] (a slow filling: the friction is mobilised as the weight arrives).
     """
 
     overpressure_pa: float
@@ -60,9 +62,12 @@ class InjectionParams:
     stop_when_settled: bool = True
     initial_stress: str = "none"
     fill_s: float = 0.1
+    fill_ramp_s: float = 0.03
 
     def __post_init__(self):
         require_positive(self, "duration_s", "p_atm_pa", "fill_s")
+        if not (math.isfinite(self.fill_ramp_s) and 0 <= self.fill_ramp_s <= self.fill_s):
+            raise ValueError(f"fill_ramp_s must lie in [0, fill_s], got {self.fill_ramp_s!r}")
         if self.initial_stress not in ("none", "filling"):
             raise ValueError(f'initial_stress must be "none" or "filling", got {self.initial_stress!r}')
         if not (math.isfinite(self.overpressure_pa) and self.overpressure_pa >= 0):

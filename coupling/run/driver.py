@@ -220,6 +220,14 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
             timers.dem_s += time.perf_counter() - tc
         relax = {**fill, "relax_time_s": relaxed_steps * nm.dt_s,
                  "relax_grains_still_sliding": int(lmp.fix_scalar("fric")) if relax_steps else None}
+        # grains the relaxation pushed over the open rim (the filling stress, opened) leave
+        # before the valve opens: the injection starts with the grains inside
+        rr = np.hypot(lmp.x[:, 0], lmp.x[:, 1])
+        out_before = comm.allreduce(int(np.count_nonzero(rr > cell.r_out_m)), op=MPI.SUM)
+        if out_before:
+            lmp.command("delete_atoms region beyond_rim compress no")
+            n_initial -= out_before
+        relax["grains_out_before_valve"] = out_before
         pressure = solver.initial_pressure() if solver is not None else None
         if couple:
             pressure = comm.bcast(pressure, root=0)
@@ -229,7 +237,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         n_removed = 0
         fields = None
         t_wall0 = time.perf_counter()
-        need_setup = relax_steps == 0
+        need_setup = relax_steps == 0 or out_before > 0
         snap_index = 0
         step = 0                 # DEM steps since the valve opened
         k = 0                    # coupling intervals done
@@ -395,14 +403,15 @@ def _fill_stress(lmp, case: Case, n_grains: int) -> dict[str, Any]:
     nm = case.numerics
     chunk = max(1, int(round(5e-4 / nm.dt_s)))
     lmp.external_forces("drag")[:, :] = 0.0
-    lmp.commands(fill_commands(case.friction, case.cell.gap_m, "stand"))
+    ramp_steps = int(round(case.injection.fill_ramp_s / nm.dt_s))
+    lmp.commands(fill_commands(case.friction, case.cell.gap_m, "stand", lmp.ntimestep, ramp_steps))
     steps, first = 0, True
     max_steps = int(round(case.injection.fill_s / nm.dt_s))
     while steps < max_steps:
         lmp.command(f"run {chunk}" + ("" if first else " pre no post no"))
         first = False
         steps += chunk
-        if lmp.fix_scalar("fric") <= SETTLED_SLIDING_FRACTION * n_grains:
+        if steps >= ramp_steps and lmp.fix_scalar("fric") <= SETTLED_SLIDING_FRACTION * n_grains:
             break
     sliding = int(lmp.fix_scalar("fric"))
     ppar = lmp.fix_peratom("fric")[:, 0]

@@ -17,9 +17,10 @@ the run's stiffness):
 
 1. the cut packing, the rim closed by a ring of frozen grains just outside r_out and the
    inlet plugged by frozen grains inside r_in, is loaded by gravity in the plane along the
-   filling direction (-y, as every packing here is filled), with the plate friction of
-   eq. 1 and no weight on the plates (they stand vertical), until the plate friction holds
-   every grain (at most ``fill_s``);
+   filling direction (-y, as every packing here is filled), growing from 0 to g over
+   ``fill_ramp_s`` (a slow filling), with the plate friction of eq. 1 and no weight on the
+   plates (they stand vertical), until the plate friction holds every grain (at most
+   ``fill_s``);
 2. the cell is laid flat: the in-plane gravity is removed and the column weight returns to
    the plates (eq. 1's rho g d);
 3. the plug and the ring are removed (the open rim and the inlet hole of the injection);
@@ -72,17 +73,26 @@ def wall_grains(r_in_m: float, r_out_m: float, r_wall_m: float) -> tuple[np.ndar
     return x, y, np.full(x.size, float(r_wall_m))
 
 
-def fill_commands(friction, gap_m: float, stage: str) -> list[str]:
+def fill_commands(friction, gap_m: float, stage: str, start_step: int = 0, ramp_steps: int = 0) -> list[str]:
     """LIGGGHTS commands of one stage of the filling: "stand" (in-plane gravity along -y,
     plates vertical: no weight on them) or "lay" (gravity back normal to the plates).
-    The plate friction must stay the last force fix, hence the re-created integrator."""
+    The plate friction must stay the last force fix, hence the re-created integrator.
+
+    The in-plane gravity grows linearly from 0 at ``start_step`` to g after ``ramp_steps``
+    steps: the cell fills slowly, so the friction is mobilised as the weight arrives and
+    the stress is Janssen's, not the overshoot of a layer dropped all at once."""
     if stage not in ("stand", "lay"):
         raise ValueError(f"fill_commands: unknown stage {stage!r}")
     common = (f"gamma {friction.gamma!r} lambda {friction.janssen_lambda!r} gap {gap_m!r} "
               f"every {friction.stress_every} volume {friction.stress_volume}")
     out = ["unfix e2d", "unfix integ", "unfix fric"]
     if stage == "stand":
-        out += [f"fix fill_gravity mobile gravity {friction.gravity_m_s2!r} vector 0.0 -1.0 0.0",
+        g = f"{friction.gravity_m_s2!r}"
+        n, s0 = max(1, int(ramp_steps)), int(start_step)
+        # no min() in LIGGGHTS 3.8 formulas: the comparisons are 0 or 1
+        ramp = f"{g}*((step-{s0})/{n}*((step-{s0})<{n})+((step-{s0})>={n}))" if ramp_steps > 0 else g
+        out += [f'variable fill_g equal "{ramp}"',
+                "fix fill_gravity mobile gravity v_fill_g vector 0.0 -1.0 0.0",
                 f"fix fric mobile plate_friction {common} gravity 0.0"]
     else:
         out += ["unfix fill_gravity",

@@ -1,0 +1,263 @@
+"""The full-scale comparison with the paper (issue 14): runs, resumable, and docs/validation.md.
+
+    .venv/bin/python bench/validation.py run [--only ID,ID] [--jobs N] [--runs-dir DIR]
+    .venv/bin/python bench/validation.py report [--runs-dir DIR]
+
+``run`` runs every registered run that has not completed in ``--runs-dir`` (default
+``bench/validation_runs``, not in git): a killed campaign started again redoes only the
+unfinished runs. Each run is the same ``heleshaw run`` a user types (printed before it
+starts); runs that change the packing get a case folder of their own under
+``RUNS_DIR/cases`` so that their packings do not overwrite each other. ``--jobs`` runs at
+a time (each serial; the machine has two cores).
+
+``report`` writes docs/validation.md and its figures (docs/validation/) from the runs that
+have completed: the paper's figures beside ours, the diagnostics of the 2 kPa failure
+(profiles against radius, the frozen bed, the gas budget) and one table per pressure.
+Runs are full scale: 0.45 m cell, 157 425 grains (geometric rule, paper IV.B).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from coupling.config import dump_toml, read_toml  # noqa: E402
+
+BASE_CASE = REPO / "cases" / "paper_2p34kPa"
+DOC = REPO / "docs" / "validation.md"
+FIG_DIR = REPO / "docs" / "validation"
+
+#: Every run of the screening at 2 kPa: 30 ms, serial pressure solve, 5 ms snapshots.
+SCREEN = {"injection.duration_s": 0.03, "output.snapshot_every_s": 0.005, "output.vtk": False,
+          "output.figures": False, "numerics.overlap_pressure": False}
+#: Longer runs: 10 ms snapshots, stop when settled or broken through.
+LONG = {"output.snapshot_every_s": 0.01, "output.vtk": False, "output.figures": False,
+        "numerics.overlap_pressure": False}
+FILL = {"injection.initial_stress": "filling", "injection.fill_s": 0.06}
+
+
+@dataclass(frozen=True)
+class Run:
+    id: str
+    what: str
+    overpressure_pa: float
+    packing: dict = field(default_factory=dict)      # [packing] keys (own case folder)
+    sets: dict = field(default_factory=dict)         # TABLE.KEY -> value (--set)
+
+    def case_key(self) -> str:
+        if not self.packing:
+            return "default"
+        return "_".join(f"{k}-{v}" for k, v in sorted(self.packing.items()))
+
+
+NOSHRINK = {"shrink": False}
+RUNS = [
+    Run("S0_fix1", "defaults (stress-free, 2D fraction 0.75, column V_a)", 2000, {}, {**SCREEN}),
+    Run("S1_kappa4", "permeability x4 (bead radius 112 um: the 'diameter' reading of eq. 3)", 2000, {},
+        {**SCREEN, "gas.bead_radius_m": 112e-6}),
+    Run("S2_noshrink_sphere", "no shrink (0.806), sphere V_a (1.5x stress friction)", 2000, NOSHRINK,
+        {**SCREEN, "friction.stress_volume": "sphere"}),
+    Run("S3_gamma075", "gamma = 0.75 (3x the weight friction)", 2000, {}, {**SCREEN, "friction.gamma": 0.75}),
+    Run("A_eq7_078_2k", "eq. 7 read as 3.2 % below the as-stacked fraction: 0.78 (before the storage fix)",
+        2000, {"target_fraction_2d": 0.78}, {"injection.duration_s": 0.08}),
+    Run("F1_noshrink_fill", "no shrink + filling stress", 2000, NOSHRINK,
+        {**LONG, **FILL, "injection.duration_s": 0.1}),
+    Run("F2_075_fill", "shrink to 0.75 + filling stress", 2000, {}, {**LONG, **FILL, "injection.duration_s": 0.1}),
+]
+
+#: The paper's numbers (section III, V, VI) the report sets beside ours.
+PAPER = {
+    "P1_kpa": 0.20, "P2_kpa": (1.90, 0.1), "P3_kpa": (2.40, 0.1),
+    "k": (0.032, 0.015), "k_max": 0.056,
+    "fig13": {1.78: (0.017, 0.44), 2.20: (0.049, 0.43)},      # final r_i [m], time [s]
+}
+
+
+def run_dir(runs_dir: Path, run: Run) -> Path:
+    return runs_dir / run.id
+
+
+def case_folder(runs_dir: Path, run: Run) -> Path:
+    """The case folder of a run: the base case with the run's [packing] keys."""
+    folder = runs_dir / "cases" / run.case_key()
+    toml = folder / "case.toml"
+    if not toml.is_file():
+        data = read_toml(BASE_CASE / "case.toml")
+        data.setdefault("packing", {}).update(run.packing)
+        folder.mkdir(parents=True, exist_ok=True)
+        toml.write_text(f"# {BASE_CASE.name} with [packing] {run.packing} (bench/validation.py)\n"
+                        + dump_toml(data))
+    return folder
+
+
+def command(runs_dir: Path, run: Run) -> list[str]:
+    sets = {"injection.overpressure_pa": run.overpressure_pa, **run.sets}
+    cmd = [str(REPO / ".venv" / "bin" / "heleshaw"), "run", str(case_folder(runs_dir, run)),
+           "--out", str(run_dir(runs_dir, run))]
+    for k, v in sets.items():
+        text = ("true" if v else "false") if isinstance(v, bool) else (f'"{v}"' if isinstance(v, str) else repr(v))
+        cmd += ["--set", f"{k}={text}"]
+    return cmd
+
+
+def completed(runs_dir: Path, run: Run) -> bool:
+    st = run_dir(runs_dir, run) / "status.json"
+    return st.is_file() and json.loads(st.read_text()).get("status") == "complete"
+
+
+def do_runs(runs_dir: Path, only: list[str] | None, jobs: int) -> None:
+    import os
+    import shutil
+    todo = [r for r in RUNS if (not only or r.id in only) and not completed(runs_dir, r)]
+    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+
+    def one(r: Run) -> tuple[str, int]:
+        d = run_dir(runs_dir, r)
+        if d.exists():
+            shutil.rmtree(d)             # an unfinished run: start it again
+        cmd = command(runs_dir, r)
+        print("$ " + " ".join(cmd), flush=True)
+        with open(runs_dir / f"{r.id}.log", "w") as log:
+            rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+        print(f"{r.id}: exit {rc}", flush=True)
+        return r.id, rc
+
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as ex:
+        list(ex.map(one, todo))
+
+
+# ---------------------------------------------------------------------------- report
+def _series(d: Path) -> dict[str, np.ndarray]:
+    from coupling.io import read_timeseries
+    return read_timeseries(d / "timeseries.csv")
+
+
+def _at(ts, name, t):
+    i = np.flatnonzero(np.isclose(ts["t_s"], t, atol=1e-6))
+    return float(ts[name][i[0]]) if i.size else float("nan")
+
+
+def _fmt(v, f="{:.3g}"):
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "-"
+    return f.format(v)
+
+
+def run_row(runs_dir: Path, run: Run) -> str | None:
+    d = run_dir(runs_dir, run)
+    if not (d / "summary.json").is_file():
+        return None
+    s = json.loads((d / "summary.json").read_text())
+    ts = _series(d)
+    p_atm = 101325.0
+    n0 = s["n_grains_initial"]
+    sliding_end = ts["n_sliding"][-1] / max(1, ts["n_grains"][-1])
+    return ("| " + " | ".join([
+        f"`{run.id}`", run.what, f"{run.overpressure_pa / 1e3:g}", str(s["regime"]), s.get("end_reason", "-"),
+        _fmt(s["simulated_s"], "{:.3f}"), _fmt(s.get("t_stable_s"), "{:.3f}"),
+        _fmt(1e3 * _at(ts, "r_i_m", 0.02), "{:.1f}"), _fmt(1e3 * ts["r_i_m"][-1], "{:.1f}"),
+        f"{s['n_grains_removed']} ({100 * s['n_grains_removed'] / n0:.2g} %)",
+        f"{100 * sliding_end:.1f} %", _fmt(_at(ts, "p_mid_pa", 0.02) - p_atm, "{:.0f}"),
+        _fmt(s.get("k")), _fmt(s.get("fill_mean_p_par_pa"), "{:.0f}"), _fmt(s["wall_time_s"], "{:.0f}"),
+    ]) + " |")
+
+
+def profile_table(run_path: Path, times=(0.005, 0.01, 0.02)) -> list[str]:
+    sys.path.insert(0, str(REPO / "bench"))
+    from diag_profiles import profiles
+    _, out = profiles(run_path, frozen=True)
+    lines = ["| t [ms] | r [mm] | dP [Pa] | dP frozen bed [Pa] | d rho_2D | \\|dP/dr\\| [kPa/m] | "
+             "weight threshold [kPa/m] | grains sliding | median P_par [Pa] | median speed [mm/s] |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for t, rows, _ in out:
+        if not any(abs(t - tt) < 1e-6 for tt in times):
+            continue
+        for r in rows:
+            lines.append(f"| {1e3 * t:.0f} | {1e3 * r['r_m']:.0f} | {r['dP']:.0f} | {r['dP_frozen']:.0f} | "
+                         f"{r['drho']:+.4f} | {r['G'] / 1e3:.1f} | {r['G_w'] / 1e3:.1f} | "
+                         f"{100 * r['sliding']:.0f} % | {r['ppar']:.1f} | {1e3 * r['v']:.1f} |")
+    return lines
+
+
+def figure_ri(runs_dir: Path, runs: list[Run], path: Path) -> bool:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    drawn = False
+    for r in runs:
+        d = run_dir(runs_dir, r)
+        if not (d / "timeseries.csv").is_file():
+            continue
+        ts = _series(d)
+        ax.plot(ts["t_s"], 1e3 * ts["r_i_m"], marker=".", label=f"{r.id} ({r.overpressure_pa / 1e3:g} kPa)")
+        drawn = True
+    for p, (ri, t) in PAPER["fig13"].items():
+        ax.plot([t], [1e3 * ri], "k*", ms=12)
+        ax.annotate(f"exp. {p} kPa (Fig. 13)", (t, 1e3 * ri), textcoords="offset points", xytext=(-120, 5))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("r_i [mm]")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return drawn
+
+
+def report(runs_dir: Path) -> None:
+    head = ("| run | what | dP [kPa] | regime | ended | simulated [s] | t_stable [s] | r_i 20 ms [mm] | "
+            "r_i end [mm] | grains removed | sliding at end | p_mid - P_atm at 20 ms [Pa] | k | "
+            "filling P_par [Pa] | wall [s] |")
+    sep = "|" + " --- |" * (head.count("|") - 1)
+    rows = [x for x in (run_row(runs_dir, r) for r in RUNS) if x]
+    figure_ri(runs_dir, RUNS, FIG_DIR / "r_i.png")
+    body = DOC.read_text() if DOC.is_file() else ""
+    start, end = "<!-- runs:begin -->", "<!-- runs:end -->"
+    table = "\n".join([start, "", head, sep, *rows, "", "Commands (each run as `heleshaw run` was given it):", ""]
+                      + [f"- `{r.id}`: `" + " ".join(command(runs_dir, r)[1:]).replace(str(REPO) + "/", "")
+                         .replace(str(runs_dir), "RUNS") + "`" for r in RUNS if completed(runs_dir, r)]
+                      + ["", end])
+    if start in body and end in body:
+        body = body[:body.index(start)] + table + body[body.index(end) + len(end):]
+    else:
+        body += "\n" + table + "\n"
+    prof_start, prof_end = "<!-- profiles:begin -->", "<!-- profiles:end -->"
+    base = run_dir(runs_dir, RUNS[0])
+    if prof_start in body and (base / "summary.json").is_file():
+        lines = [prof_start, "", *profile_table(base), "", prof_end]
+        body = body[:body.index(prof_start)] + "\n".join(lines) + body[body.index(prof_end) + len(prof_end):]
+    DOC.write_text(body)
+    print(f"wrote {DOC} ({len(rows)} runs)")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("action", choices=("run", "report"))
+    ap.add_argument("--runs-dir", default=str(REPO / "bench" / "validation_runs"))
+    ap.add_argument("--only", default="")
+    ap.add_argument("--jobs", type=int, default=1)
+    args = ap.parse_args(argv)
+    runs_dir = Path(args.runs_dir).resolve()
+    if args.action == "run":
+        t0 = time.time()
+        do_runs(runs_dir, [s for s in args.only.split(",") if s], args.jobs)
+        print(f"done in {time.time() - t0:.0f} s")
+    report(runs_dir)
+
+
+if __name__ == "__main__":
+    main()
