@@ -44,7 +44,7 @@ SCREEN = {"injection.duration_s": 0.03, "output.snapshot_every_s": 0.005, "outpu
 #: Longer runs: 10 ms snapshots, stop when settled or broken through.
 LONG = {"output.snapshot_every_s": 0.01, "output.vtk": False, "output.figures": False,
         "numerics.overlap_pressure": False}
-FILL = {"injection.initial_stress": "filling", "injection.fill_s": 0.06}
+FILL = {"injection.initial_stress": "filling", "injection.fill_s": 0.08, "injection.fill_ramp_s": 0.03}
 
 
 @dataclass(frozen=True)
@@ -71,9 +71,10 @@ RUNS = [
     Run("S3_gamma075", "gamma = 0.75 (3x the weight friction)", 2000, {}, {**SCREEN, "friction.gamma": 0.75}),
     Run("A_eq7_078_2k", "eq. 7 read as 3.2 % below the as-stacked fraction: 0.78 (before the storage fix)",
         2000, {"target_fraction_2d": 0.78}, {"injection.duration_s": 0.08}),
-    Run("F1_noshrink_fill", "no shrink + filling stress", 2000, NOSHRINK,
+    Run("F3_noshrink_fillramp", "no shrink (0.806) + filling stress (gravity ramped over 30 ms)", 2000, NOSHRINK,
         {**LONG, **FILL, "injection.duration_s": 0.1}),
-    Run("F2_075_fill", "shrink to 0.75 + filling stress", 2000, {}, {**LONG, **FILL, "injection.duration_s": 0.1}),
+    Run("F4_078_fillramp", "eq. 7 reading (0.78) + filling stress", 2000, {"target_fraction_2d": 0.78},
+        {**LONG, **FILL, "injection.duration_s": 0.1}),
 ]
 
 #: The paper's numbers (section III, V, VI) the report sets beside ours.

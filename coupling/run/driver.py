@@ -411,8 +411,11 @@ def _fill_stress(lmp, case: Case, n_grains: int) -> dict[str, Any]:
         lmp.command(f"run {chunk}" + ("" if first else " pre no post no"))
         first = False
         steps += chunk
-        if steps >= ramp_steps and lmp.fix_scalar("fric") <= SETTLED_SLIDING_FRACTION * n_grains:
+        # settled: 99 % of the grains slower than 1 mm/s (the sliding count is no measure: grains
+        # at the bound of the friction, e.g. under the free top, flicker between stick and slide)
+        if steps >= ramp_steps and _speed_quantile(lmp, FILL_SETTLED_QUANTILE) < FILL_SETTLED_SPEED_M_S:
             break
+    speed = _speed_quantile(lmp, FILL_SETTLED_QUANTILE)
     sliding = int(lmp.fix_scalar("fric"))
     ppar = lmp.fix_peratom("fric")[:, 0]
     ppar_sum = lmp.comm.allreduce(float(np.sum(ppar[lmp.type == 1])) if ppar.size else 0.0)
@@ -422,7 +425,24 @@ def _fill_stress(lmp, case: Case, n_grains: int) -> dict[str, Any]:
         raise NumericalError(f"filling: {lmp.natoms} grains after removing the ring and the plug, "
                              f"{n_grains} before (grains crossed the ring?)")
     return {"fill_time_s": steps * nm.dt_s, "fill_grains_still_sliding": sliding,
-            "fill_mean_p_par_pa": ppar_sum / max(1, n_grains)}
+            "fill_speed_q99_m_s": speed, "fill_mean_p_par_pa": ppar_sum / max(1, n_grains)}
+
+
+#: The standing cell has settled when this fraction of the grains moves slower than
+#: FILL_SETTLED_SPEED_M_S [m/s]. A shrunk packing keeps compacting under its weight (its top
+#: avalanches into the gaps): summary.json says how fast its grains still moved.
+FILL_SETTLED_QUANTILE = 0.99
+FILL_SETTLED_SPEED_M_S = 1e-3
+
+
+def _speed_quantile(lmp, q: float) -> float:
+    """The q-quantile of the mobile grains' speeds [m/s] over all ranks (gathered: it is
+    asked every 0.5 ms of the standing cell only)."""
+    v, t = lmp.v, lmp.type
+    speeds = np.hypot(v[:, 0], v[:, 1])[t == 1]
+    allv = lmp.comm.allgather(speeds)
+    allv = np.concatenate(allv) if allv else speeds
+    return float(np.quantile(allv, q)) if allv.size else 0.0
 
 
 #: A settled layer: at most this fraction of the grains still sliding on the plates.
