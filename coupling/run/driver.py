@@ -243,7 +243,7 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         k = 0                    # coupling intervals done
         pending = None           # pressure solve running beside LIGGGHTS (overlap_pressure)
         fields_prev = None       # grid fields at the start of the last interval
-        end_reason = "duration"  # why the run ended: duration, settled or breakthrough
+        end_reason = "duration"  # why the run ended: duration, settled, breakthrough or emptied
         gas = GasBudget()
         last_interval = 0.0      # its length [s]
         while True:
@@ -344,6 +344,9 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                 n_removed += out_all
                 need_setup = True          # local atom lists changed: full setup next run
             timers.dem_s += time.perf_counter() - tc
+            if n_removed >= n_initial:     # the gas blew the whole layer out: nothing left to run
+                end_reason = "emptied"
+                break
         timers.intervals = k
         progress.done()
         summary = None

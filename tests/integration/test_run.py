@@ -236,3 +236,16 @@ def test_filling_stress_locks_the_weight_of_the_standing_cell_into_the_layer(tmp
     assert 0 < s["fill_speed_q99_m_s"] < 0.2
     assert s["regime"] == 1 and s["n_grains_removed"] == 0
     assert list(read_snapshots(run_dir))[-1].n_grains == s["n_grains_initial"]   # ring and plug removed
+
+
+def test_a_cell_blown_empty_ends_the_run_cleanly(tmp_path, tiny_packing):
+    """Issue 12, item 1: once the last grain has left, LIGGGHTS cannot run 0 atoms; the run
+    ends there, complete, with its summary (end_reason = emptied, every grain removed)."""
+    result, run_dir, case = run_case(tmp_path, tiny_packing,
+                                     injection={"overpressure_pa": 20000.0, "duration_s": 0.1,
+                                                "stop_when_settled": False},
+                                     output={"figures": False})
+    s = result.summary
+    assert s["end_reason"] == "emptied"
+    assert s["n_grains_removed"] == s["n_grains_initial"] and s["regime"] == 4
+    assert s["simulated_s"] < 0.1
