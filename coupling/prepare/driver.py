@@ -100,7 +100,7 @@ def check_feasible(cell: CellParams, packing: PackingParams) -> None:
     if num.n_grains > MAX_GRAINS:
         raise UserError(f"[packing] the pile would need {num.n_grains} grains (limit {MAX_GRAINS}); "
                         f"use larger grains (d_mean_m) or a smaller cell")
-    if packing.shrink:
+    if packing.shrink and packing.close_packed_deviation is None:
         reach = expected_cut_fraction(cell, packing)
         if packing.target_fraction_2d > reach:
             raise UserError(
@@ -289,11 +289,14 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
         phi_cut = kernels.fraction_2d(r, cell.r_in_m, cell.r_out_m)
         s = 1.0
         if packing.shrink:
-            if packing.target_fraction_2d > phi_cut:
+            target = packing.target_fraction_2d
+            if packing.close_packed_deviation is not None:      # eq. 7 against the stacking's own
+                target = (1.0 - packing.close_packed_deviation) * phi_cut
+            elif target > phi_cut:
                 raise UserError(
                     f"[packing] target_fraction_2d = {packing.target_fraction_2d} is above the fraction "
                     f"{phi_cut:.4f} the raw packing reached after the cut; lower it")
-            s = kernels.shrink_factor(r, cell.r_in_m, cell.r_out_m, packing.target_fraction_2d)
+            s = kernels.shrink_factor(r, cell.r_in_m, cell.r_out_m, target)
             r = r * s
         phi = kernels.fraction_2d(r, cell.r_in_m, cell.r_out_m)
 

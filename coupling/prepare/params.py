@@ -87,6 +87,12 @@ class PackingParams:
     target_fraction_2d : float
         Target 2D packing fraction after the shrink: total disc area / annulus area
         pi (r_out^2 - r_in^2) (paper: about 0.75). In (0, 1).
+    close_packed_deviation : float or None
+        Eq. 7 read literally: shrink to (1 - this) times the fraction the stacking reached
+        (after the cut), rho_0 = (1 - dev) rho_c, so that the packing is as far below its own
+        close packing as the experiment's (paper: 0.032). Replaces target_fraction_2d when
+        set; None (default) keeps target_fraction_2d. The paper quotes both 0.032 and "about
+        0.75", which for the stacking here (0.806) disagree: 0.78 against 0.75.
     restitution : float
         Normal coefficient of restitution of grain-grain contacts during the DEM rain, for the
         mean pair (the paper's rule is perfectly inelastic; a small value stands for that).
@@ -115,6 +121,7 @@ class PackingParams:
     d_ratio: float = 2.0
     shrink: bool = True
     target_fraction_2d: float = 0.75
+    close_packed_deviation: Optional[float] = None
     restitution: float = 0.1
     overlap_ratio: float = 0.008
     steps_per_collision: float = 8.0
@@ -134,6 +141,8 @@ class PackingParams:
                   "steps_per_collision", "settle_ke_ratio", "max_settle_time_s", "top_margin_d")
         if self.d_ratio < 1.0:
             raise ValueError(f"d_ratio = d_max/d_min must be >= 1, got {self.d_ratio!r}")
+        if self.close_packed_deviation is not None and not 0.0 < self.close_packed_deviation < 1.0:
+            raise ValueError(f"close_packed_deviation must be in (0, 1), got {self.close_packed_deviation!r}")
         if not self.target_fraction_2d < 1.0:
             raise ValueError(f"target_fraction_2d must be in (0, 1), got {self.target_fraction_2d!r}")
         if not self.restitution < 1.0:

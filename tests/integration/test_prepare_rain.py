@@ -166,3 +166,12 @@ def test_two_ranks_executable(tmp_path):
     assert res.summary["dem"]["nprocs"] == 2
     assert abs(res.summary["packing_fraction_2d"] - 0.75) < 1e-3
     assert res.summary["pile"]["overlap_max_over_smaller_d"] < OVERLAP_BOUND
+
+
+def test_eq7_shrink_is_measured_from_the_stacking_itself(tmp_path):
+    """close_packed_deviation = 0.032 (eq. 7 read literally): the shrink lands 3.2 % below
+    the fraction the stacking reached after the cut, whatever that was."""
+    pk = PackingParams(seed=3, method="geometric", close_packed_deviation=0.032)
+    res = prepare_packing(CELL, pk, tmp_path / "eq7", log=None)
+    s = res.summary
+    assert abs(s["packing_fraction_2d"] / s["packing_fraction_2d_before_shrink"] - 0.968) < 1e-9
