@@ -29,8 +29,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", default=str(Path(__file__).resolve().parents[1] / "cases" / "quickstart"))
     ap.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the case's)")
+    ap.add_argument("--overpressure-pa", type=float, default=None, help="inlet overpressure [Pa] (default: the case's)")
     args = ap.parse_args()
-    base = load_case(args.case)
+    inj = {} if args.overpressure_pa is None else {"overpressure_pa": args.overpressure_pa}
+    base = load_case(args.case, {"injection": inj})
     nm = base.numerics
     s5 = math.sqrt(5.0)
     variants = {
@@ -42,9 +44,9 @@ def main() -> None:
         "travel x 4 (intervals)": {"max_travel_per_coupling": 4 * nm.max_travel_per_coupling},
         "fixed 25-step intervals": {"steps_per_coupling": 25, "min_steps_per_coupling": 25},
     }
-    out = {"output": {"vtk": False, "figures": False, "progress": False}}
+    out = {"output": {"vtk": False, "figures": False, "progress": False}, "injection": dict(inj)}
     if args.duration is not None:
-        out["injection"] = {"duration_s": args.duration}
+        out["injection"]["duration_s"] = args.duration
     packing = None
     rows = []
     for name, numerics in variants.items():
