@@ -62,6 +62,7 @@ class Run:
 
 
 NOSHRINK = {"shrink": False}
+EQ7 = {"target_fraction_2d": 0.78}       # (1 - 0.032) x 0.8064 = 0.7806: close_packed_deviation's value
 RUNS = [
     Run("S0_fix1", "defaults (stress-free, 2D fraction 0.75, column V_a)", 2000, {}, {**SCREEN}),
     Run("S1_kappa4", "permeability x4 (bead radius 112 um: the 'diameter' reading of eq. 3)", 2000, {},
@@ -70,11 +71,15 @@ RUNS = [
         {**SCREEN, "friction.stress_volume": "sphere"}),
     Run("S3_gamma075", "gamma = 0.75 (3x the weight friction)", 2000, {}, {**SCREEN, "friction.gamma": 0.75}),
     Run("A_eq7_078_2k", "eq. 7 read as 3.2 % below the as-stacked fraction: 0.78 (before the storage fix)",
-        2000, {"target_fraction_2d": 0.78}, {"injection.duration_s": 0.08}),
+        2000, EQ7, {"injection.duration_s": 0.08}),
     Run("F3_noshrink_fillramp", "no shrink (0.806) + filling stress (gravity ramped over 30 ms)", 2000, NOSHRINK,
         {**LONG, **FILL, "injection.duration_s": 0.1}),
-    Run("F4_078_fillramp", "eq. 7 reading (0.78) + filling stress", 2000, {"target_fraction_2d": 0.78},
+    Run("F4_078_fillramp", "eq. 7 reading (0.78) + filling stress (relax 20 ms)", 2000, EQ7,
         {**LONG, **FILL, "injection.duration_s": 0.1}),
+    Run("H15_078_fill_1p5k", "eq. 7 (0.78) + filling stress", 1500, EQ7,
+        {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.15}),
+    Run("G3_078_fill_3k", "eq. 7 (0.78) + filling stress", 3000, EQ7,
+        {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.4}),
 ]
 
 #: The paper's numbers (section III, V, VI) the report sets beside ours.
@@ -164,13 +169,15 @@ def run_row(runs_dir: Path, run: Run) -> str | None:
     ts = _series(d)
     p_atm = 101325.0
     n0 = s["n_grains_initial"]
-    sliding_end = ts["n_sliding"][-1] / max(1, ts["n_grains"][-1])
+    from coupling.io.snapshots import read_snapshot, snapshot_paths
+    last = read_snapshot(snapshot_paths(d)[-1])
+    moving_end = float(np.mean(np.hypot(last.vx_m_s, last.vy_m_s) > 1e-3))    # > 1 mm/s
     return ("| " + " | ".join([
         f"`{run.id}`", run.what, f"{run.overpressure_pa / 1e3:g}", str(s["regime"]), s.get("end_reason", "-"),
         _fmt(s["simulated_s"], "{:.3f}"), _fmt(s.get("t_stable_s"), "{:.3f}"),
         _fmt(1e3 * _at(ts, "r_i_m", 0.02), "{:.1f}"), _fmt(1e3 * ts["r_i_m"][-1], "{:.1f}"),
         f"{s['n_grains_removed']} ({100 * s['n_grains_removed'] / n0:.2g} %)",
-        f"{100 * sliding_end:.1f} %", _fmt(_at(ts, "p_mid_pa", 0.02) - p_atm, "{:.0f}"),
+        f"{100 * moving_end:.1f} %", _fmt(_at(ts, "p_mid_pa", 0.02) - p_atm, "{:.0f}"),
         _fmt(s.get("k")), _fmt(s.get("fill_mean_p_par_pa"), "{:.0f}"), _fmt(s["wall_time_s"], "{:.0f}"),
     ]) + " |")
 
@@ -221,7 +228,7 @@ def figure_ri(runs_dir: Path, runs: list[Run], path: Path) -> bool:
 
 def report(runs_dir: Path) -> None:
     head = ("| run | what | dP [kPa] | regime | ended | simulated [s] | t_stable [s] | r_i 20 ms [mm] | "
-            "r_i end [mm] | grains removed | sliding at end | p_mid - P_atm at 20 ms [Pa] | k | "
+            "r_i end [mm] | grains removed | moving > 1 mm/s at end | p_mid - P_atm at 20 ms [Pa] | k | "
             "filling P_par [Pa] | wall [s] |")
     sep = "|" + " --- |" * (head.count("|") - 1)
     rows = [x for x in (run_row(runs_dir, r) for r in RUNS) if x]

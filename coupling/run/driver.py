@@ -75,8 +75,13 @@ EXTRA_UNITS = {
     "t_s": "s", "p_inlet_pa": "Pa", "p_mid_pa": "Pa", "n_grains": "1", "n_removed": "1",
     "gas_in_m3_s": "m^3/s", "gas_out_m3_s": "m^3/s", "n_sliding": "1", "ke_J": "J",
     "v_max_m_s": "m/s", "max_overlap_frac": "1", "newton_iterations": "1", "wall_s": "s",
-    "gas_in_total_m3": "m^3", "gas_out_total_m3": "m^3", "gas_excess_m3": "m^3",
+    "gas_in_total_m3": "m^3", "gas_out_total_m3": "m^3", "gas_excess_m3": "m^3", "n_moving": "1",
 }
+
+#: A grain "moves" (timeseries.csv n_moving, the settled test) above this speed [m/s]. The
+#: fix's sliding count is no measure of motion: grains at the bound of their friction flicker
+#: between stick and slide at rest, as most do in a layer that carries a filling stress.
+MOVING_SPEED_M_S = 1e-3
 
 
 @dataclass
@@ -448,7 +453,7 @@ def _speed_quantile(lmp, q: float) -> float:
     return float(np.quantile(allv, q)) if allv.size else 0.0
 
 
-#: A settled layer: at most this fraction of the grains still sliding on the plates.
+#: A settled layer: at most this fraction of the grains still moving.
 SETTLED_SLIDING_FRACTION = 1e-3
 
 
@@ -456,15 +461,15 @@ def settled_reason(rows, case: Case) -> str:
     """Why a run may stop at its last snapshot: "breakthrough" (an empty finger joins the
     inlet to the rim: regime 4, paper III), "settled" (the empty structure has not grown for
     ``[measure] stable_window_s``, paper's "stabilized", and at most 0.1 % of the grains
-    still slide: the rest of the layer is at rest), else "duration" (go on)."""
+    still move faster than 1 mm/s: the rest of the layer is at rest), else "duration"."""
     last = rows[-1]
     if last.get("breakthrough"):
         return "breakthrough"
     if len(rows) < 2 or last.get("regime") == 1 and last["t_s"] < case.measure.stable_window_s:
         return "duration"
     series = summarize_series(rows, case.measure, case.cell.r_out_m)
-    sliding = last.get("n_sliding", 0) / max(1, last.get("n_grains", 1))
-    if math.isfinite(series["t_stable_s"]) and sliding <= SETTLED_SLIDING_FRACTION:
+    moving = last.get("n_moving", 0) / max(1, last.get("n_grains", 1))
+    if math.isfinite(series["t_stable_s"]) and moving <= SETTLED_SLIDING_FRACTION:
         return "settled"
     return "duration"
 
@@ -568,6 +573,7 @@ def _output(case, lmp, comm, grid, run_dir, index, t_s, pressure, fields, solver
     row["p_inlet_pa"] = case.injection.p_atm_pa + case.injection.overpressure_pa
     v2 = grains["vx_m_s"] ** 2 + grains["vy_m_s"] ** 2
     row.update(n_grains=int(grains["id"].size), n_removed=n_removed, n_sliding=int(n_sliding),
+               n_moving=int(np.count_nonzero(v2 > MOVING_SPEED_M_S ** 2)),
                ke_J=float(0.5 * np.sum(grains["rmass"] * v2)), v_max_m_s=float(np.sqrt(v2.max(initial=0.0))),
                max_overlap_frac=overlap, wall_s=round(time.perf_counter() - t_wall0, 3))
     if ts is None:
