@@ -47,7 +47,6 @@ def main(argv=None):
     nm = case.numerics
     grid = CellGrid(r_in_m=case.cell.r_in_m, r_out_m=case.cell.r_out_m, h_m=nm.cell_size_m,
                     margin_m=float(r.max()) + nm.smoothing_passes * nm.cell_size_m)
-    m = grid.n * grid.n
     sums = deposit_sums(grid, x, y, r, np.zeros_like(x), np.zeros_like(x))
     area, ax, ay = smooth_sums(grid, *sums, passes=nm.smoothing_passes)
     rho, _, _ = fields_from_sums(grid, area, ax, ay)
@@ -74,7 +73,6 @@ def main(argv=None):
         Ps = solver.steady(field)
         dp = [v - case.injection.p_atm_pa for v in ring_means(grid, Ps, radii, 2e-3)]
         print(f"{name:8s} steady   " + "  ".join(f"{v:12.1f}" for v in dp), flush=True)
-    _ = m
 
 
 if __name__ == "__main__":

@@ -389,8 +389,7 @@ class GasBudget:
     initial_m3: float = 0.0
     in_m3: float = 0.0
     out_m3: float = 0.0
-
-    stored_m3: float = 0.0
+    stored_m3: float = 0.0          # in the layer after the last solved interval
 
     def record(self, pressure, in_m3, out_m3, stored_m3):
         self.in_m3 += in_m3
@@ -406,8 +405,9 @@ class GasBudget:
 
 def _fill_stress(lmp, case: Case, n_grains: int) -> dict[str, Any]:
     """The experiment's vertical filling on the run's contacts (coupling/run/filling.py):
-    stand the cell (in-plane gravity, plates unloaded) until the plate friction holds every
-    grain, lay it flat, open the rim and the inlet. Returns what summary.json records."""
+    stand the cell (in-plane gravity ramped up, plates unloaded) until the grains have come
+    to rest (or ``fill_s``), lay it flat, open the rim and the inlet. Returns what
+    summary.json records."""
     nm = case.numerics
     chunk = max(1, int(round(5e-4 / nm.dt_s)))
     lmp.external_forces("drag")[:, :] = 0.0
@@ -454,7 +454,7 @@ def _speed_quantile(lmp, q: float) -> float:
 
 
 #: A settled layer: at most this fraction of the grains still moving.
-SETTLED_SLIDING_FRACTION = 1e-3
+SETTLED_MOVING_FRACTION = 1e-3
 
 
 def settled_reason(rows, case: Case) -> str:
@@ -469,7 +469,7 @@ def settled_reason(rows, case: Case) -> str:
         return "duration"
     series = summarize_series(rows, case.measure, case.cell.r_out_m)
     moving = last.get("n_moving", 0) / max(1, last.get("n_grains", 1))
-    if math.isfinite(series["t_stable_s"]) and moving <= SETTLED_SLIDING_FRACTION:
+    if math.isfinite(series["t_stable_s"]) and moving <= SETTLED_MOVING_FRACTION:
         return "settled"
     return "duration"
 
