@@ -39,7 +39,7 @@ DOC = REPO / "docs" / "validation.md"
 FIG_DIR = REPO / "docs" / "validation"
 
 #: Every run of the screening at 2 kPa: 30 ms, serial pressure solve, 5 ms snapshots.
-SCREEN = {"injection.duration_s": 0.03, "output.snapshot_every_s": 0.005, "output.vtk": False,
+SCREEN = {"injection.initial_stress": "none", "numerics.relax_s": 0.02, "injection.duration_s": 0.03, "output.snapshot_every_s": 0.005, "output.vtk": False,
           "output.figures": False, "numerics.overlap_pressure": False}
 #: Longer runs: 10 ms snapshots, stop when settled or broken through.
 LONG = {"output.snapshot_every_s": 0.01, "output.vtk": False, "output.figures": False,
@@ -54,32 +54,48 @@ class Run:
     overpressure_pa: float
     packing: dict = field(default_factory=dict)      # [packing] keys (own case folder)
     sets: dict = field(default_factory=dict)         # TABLE.KEY -> value (--set)
+    cell: dict = field(default_factory=dict)         # [cell] keys (own case folder)
 
     def case_key(self) -> str:
-        if not self.packing:
+        if not (self.packing or self.cell):
             return "default"
-        return "_".join(f"{k}-{v}" for k, v in sorted(self.packing.items()))
+        return "_".join(f"{k}-{v}" for k, v in sorted({**self.packing, **self.cell}.items()))
 
 
-NOSHRINK = {"shrink": False}
-EQ7 = {"target_fraction_2d": 0.78}       # (1 - 0.032) x 0.8064 = 0.7806: close_packed_deviation's value
+# The shipped paper cases carry the validated readings (close_packed_deviation, filling);
+# the runs of the diagnosis undo them to show the paper's numerical preparation as it is.
+PAPER_PREP = {"close_packed_deviation": None, "target_fraction_2d": 0.75}
+NO_FILL = {"injection.initial_stress": "none", "numerics.relax_s": 0.02}
+NOSHRINK = {"close_packed_deviation": None, "shrink": False}
+MIDCELL = {"r_out_m": 0.075}
+MID = {"injection.duration_s": 0.04, "output.snapshot_every_s": 0.005, "output.vtk": False,
+       "output.figures": False, "numerics.overlap_pressure": False}
+EQ7 = {"close_packed_deviation": None, "target_fraction_2d": 0.78}       # (1 - 0.032) x 0.8064 = 0.7806: close_packed_deviation's value
 RUNS = [
-    Run("S0_fix1", "defaults (stress-free, 2D fraction 0.75, column V_a)", 2000, {}, {**SCREEN}),
-    Run("S1_kappa4", "permeability x4 (bead radius 112 um: the 'diameter' reading of eq. 3)", 2000, {},
+    Run("S0_fix1", "defaults (stress-free, 2D fraction 0.75, column V_a)", 2000, PAPER_PREP, {**SCREEN}),
+    Run("S1_kappa4", "permeability x4 (bead radius 112 um: the 'diameter' reading of eq. 3)", 2000, PAPER_PREP,
         {**SCREEN, "gas.bead_radius_m": 112e-6}),
     Run("S2_noshrink_sphere", "no shrink (0.806), sphere V_a (1.5x stress friction)", 2000, NOSHRINK,
         {**SCREEN, "friction.stress_volume": "sphere"}),
-    Run("S3_gamma075", "gamma = 0.75 (3x the weight friction)", 2000, {}, {**SCREEN, "friction.gamma": 0.75}),
+    Run("S3_gamma075", "gamma = 0.75 (3x the weight friction)", 2000, PAPER_PREP, {**SCREEN, "friction.gamma": 0.75}),
     Run("A_eq7_078_2k", "eq. 7 read as 3.2 % below the as-stacked fraction: 0.78 (before the storage fix)",
-        2000, EQ7, {"injection.duration_s": 0.08}),
+        2000, EQ7, {**NO_FILL, "injection.duration_s": 0.08}),
     Run("F3_noshrink_fillramp", "no shrink (0.806) + filling stress (gravity ramped over 30 ms)", 2000, NOSHRINK,
-        {**LONG, **FILL, "injection.duration_s": 0.1}),
+        {**LONG, **FILL, "numerics.relax_s": 0.02, "injection.duration_s": 0.1}),
     Run("F4_078_fillramp", "eq. 7 reading (0.78) + filling stress (relax 20 ms)", 2000, EQ7,
-        {**LONG, **FILL, "injection.duration_s": 0.1}),
+        {**LONG, **FILL, "numerics.relax_s": 0.02, "injection.duration_s": 0.1}),
     Run("H15_078_fill_1p5k", "eq. 7 (0.78) + filling stress", 1500, EQ7,
         {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.15}),
     Run("G3_078_fill_3k", "eq. 7 (0.78) + filling stress", 3000, EQ7,
         {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.4}),
+    # convergence of the filling reading, in a 0.15 m cell (17 322 grains; 1 kPa): the shipped
+    # paper case's readings (close_packed_deviation, filling, relax 50 ms) with kn x 5, h / 2
+    Run("M1_mid_fill_kn1", "0.15 m cell, paper-case readings, reference", 1000, {}, {**MID}, MIDCELL),
+    Run("M5_mid_fill_kn5", "0.15 m cell, kn x 5, dt / sqrt 5", 1000, {},
+        {**MID, "numerics.kn_N_per_m": 5000.0, "numerics.dt_s": 1.78885e-06, "numerics.steps_per_coupling": 224},
+        MIDCELL),
+    Run("M2_mid_fill_h05", "0.15 m cell, grid cell 0.5 mm", 1000, {}, {**MID, "numerics.cell_size_m": 0.0005},
+        MIDCELL),
 ]
 
 #: The paper's numbers (section III, V, VI) the report sets beside ours.
@@ -101,8 +117,10 @@ def case_folder(runs_dir: Path, run: Run) -> Path:
     if not toml.is_file():
         data = read_toml(BASE_CASE / "case.toml")
         data.setdefault("packing", {}).update(run.packing)
+        data["packing"] = {k: v for k, v in data["packing"].items() if v is not None}   # None: unset
+        data.setdefault("cell", {}).update(run.cell)
         folder.mkdir(parents=True, exist_ok=True)
-        toml.write_text(f"# {BASE_CASE.name} with [packing] {run.packing} (bench/validation.py)\n"
+        toml.write_text(f"# {BASE_CASE.name} with [packing] {run.packing} [cell] {run.cell} (bench/validation.py)\n"
                         + dump_toml(data))
     return folder
 
@@ -118,6 +136,7 @@ def command(runs_dir: Path, run: Run) -> list[str]:
 
 
 def completed(runs_dir: Path, run: Run) -> bool:
+    """The run ended by itself (status complete)."""
     st = run_dir(runs_dir, run) / "status.json"
     return st.is_file() and json.loads(st.read_text()).get("status") == "complete"
 
@@ -163,10 +182,13 @@ def _fmt(v, f="{:.3g}"):
 
 def run_row(runs_dir: Path, run: Run) -> str | None:
     d = run_dir(runs_dir, run)
-    if not (d / "summary.json").is_file():
+    if not (d / "timeseries.csv").is_file():
         return None
-    s = json.loads((d / "summary.json").read_text())
     ts = _series(d)
+    if (d / "summary.json").is_file():
+        s = json.loads((d / "summary.json").read_text())
+    else:                 # stopped before its end (the session's time): the series so far
+        s = _partial_summary(d, ts)
     p_atm = 101325.0
     n0 = s["n_grains_initial"]
     from coupling.io.snapshots import read_snapshot, snapshot_paths
@@ -180,6 +202,21 @@ def run_row(runs_dir: Path, run: Run) -> str | None:
         f"{100 * moving_end:.1f} %", _fmt(_at(ts, "p_mid_pa", 0.02) - p_atm, "{:.0f}"),
         _fmt(s.get("k")), _fmt(s.get("fill_mean_p_par_pa"), "{:.0f}"), _fmt(s["wall_time_s"], "{:.0f}"),
     ]) + " |")
+
+
+def _partial_summary(d: Path, ts) -> dict:
+    """What summary.json would say of a run stopped early, from its time series."""
+    from coupling.measure import summarize_series
+    from coupling.run.case import load_case
+    case = load_case(d / "config.toml")
+    keys = ("t_s", "r_i_m", "A_i_m2", "regime", "breakthrough", "r_front_m")
+    rows = [{k: float(ts[k][i]) for k in keys if k in ts} for i in range(ts["t_s"].size)]
+    series = summarize_series(rows, case.measure, case.cell.r_out_m)
+    status = json.loads((d / "status.json").read_text()).get("status", "?")
+    n0 = int(ts["n_grains"][0] + ts["n_removed"][0])
+    return {"regime": series["regime"], "end_reason": f"stopped ({status})", "simulated_s": float(ts["t_s"][-1]),
+            "t_stable_s": series["t_stable_s"], "n_grains_initial": n0, "n_grains_removed": int(ts["n_removed"][-1]),
+            "k": float(ts["k"][-1]), "wall_time_s": float(ts["wall_s"][-1])}
 
 
 def profile_table(run_path: Path, times=(0.005, 0.01, 0.02)) -> list[str]:
@@ -237,7 +274,8 @@ def report(runs_dir: Path) -> None:
     start, end = "<!-- runs:begin -->", "<!-- runs:end -->"
     table = "\n".join([start, "", head, sep, *rows, "", "Commands (each run as `heleshaw run` was given it):", ""]
                       + [f"- `{r.id}`: `" + " ".join(command(runs_dir, r)[1:]).replace(str(REPO) + "/", "")
-                         .replace(str(runs_dir), "RUNS") + "`" for r in RUNS if completed(runs_dir, r)]
+                         .replace(str(runs_dir), "RUNS") + "`" for r in RUNS
+                         if (run_dir(runs_dir, r) / "timeseries.csv").is_file()]
                       + ["", end])
     if start in body and end in body:
         body = body[:body.index(start)] + table + body[body.index(end) + len(end):]
