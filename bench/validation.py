@@ -263,6 +263,40 @@ def figure_ri(runs_dir: Path, runs: list[Run], path: Path) -> bool:
     return drawn
 
 
+#: Runs whose last snapshot the report draws (grains, moving ones in red; 2D fraction).
+PICTURES = ("S0_fix1", "F4_078_fillramp", "H15_078_fill_1p5k", "G3_078_fill_3k")
+
+
+def figure_last_state(runs_dir: Path, run_id: str, path: Path, view_m: float = 0.225) -> bool:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from coupling.io.snapshots import read_snapshot, snapshot_paths
+    d = runs_dir / run_id
+    if not (d / "snapshots").is_dir() or not snapshot_paths(d):
+        return False
+    snap = read_snapshot(snapshot_paths(d)[-1])
+    moving = np.hypot(snap.vx_m_s, snap.vy_m_s) > 1e-3
+    fig, axs = plt.subplots(1, 2, figsize=(12, 6))
+    for ax in axs:
+        ax.set_xlim(-view_m, view_m)
+        ax.set_ylim(-view_m, view_m)
+        ax.set_aspect("equal")
+    axs[0].scatter(snap.x_m[~moving], snap.y_m[~moving], s=0.05, c="0.4", lw=0)
+    axs[0].scatter(snap.x_m[moving], snap.y_m[moving], s=0.05, c="red", lw=0)
+    axs[0].set_title(f"{run_id}, t = {float(snap.t_s):.3f} s: grains (red: faster than 1 mm/s)", fontsize=9)
+    g = snap.grid
+    im = axs[1].imshow(snap.solid_fraction_2d, origin="lower", extent=[g.x0_m, -g.x0_m, g.x0_m, -g.x0_m],
+                       vmin=0.5, vmax=0.85, cmap="viridis")
+    axs[1].set_title("2D solid fraction (filled along -y)", fontsize=9)
+    fig.colorbar(im, ax=axs[1], fraction=0.046)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return True
+
+
 def report(runs_dir: Path) -> None:
     head = ("| run | what | dP [kPa] | regime | ended | simulated [s] | t_stable [s] | r_i 20 ms [mm] | "
             "r_i end [mm] | grains removed | moving > 1 mm/s at end | p_mid - P_atm at 20 ms [Pa] | k | "
@@ -270,9 +304,12 @@ def report(runs_dir: Path) -> None:
     sep = "|" + " --- |" * (head.count("|") - 1)
     rows = [x for x in (run_row(runs_dir, r) for r in RUNS) if x]
     figure_ri(runs_dir, RUNS, FIG_DIR / "r_i.png")
+    pictures = [r for r in PICTURES if figure_last_state(runs_dir, r, FIG_DIR / f"{r}.png")]
     body = DOC.read_text() if DOC.is_file() else ""
     start, end = "<!-- runs:begin -->", "<!-- runs:end -->"
-    table = "\n".join([start, "", head, sep, *rows, "", "Commands (each run as `heleshaw run` was given it):", ""]
+    table = "\n".join([start, "", head, sep, *rows, ""]
+                      + [f"![{r}](validation/{r}.png)" for r in pictures]
+                      + ["", "Commands (each run as `heleshaw run` was given it):", ""]
                       + [f"- `{r.id}`: `" + " ".join(command(runs_dir, r)[1:]).replace(str(REPO) + "/", "")
                          .replace(str(runs_dir), "RUNS") + "`" for r in RUNS
                          if (run_dir(runs_dir, r) / "timeseries.csv").is_file()]

@@ -408,6 +408,7 @@ def _fill_stress(lmp, case: Case, n_grains: int) -> dict[str, Any]:
     stand the cell (in-plane gravity ramped up, plates unloaded) until the grains have come
     to rest (or ``fill_s``), lay it flat, open the rim and the inlet. Returns what
     summary.json records."""
+    from mpi4py import MPI
     nm = case.numerics
     chunk = max(1, int(round(5e-4 / nm.dt_s)))
     lmp.external_forces("drag")[:, :] = 0.0
@@ -425,6 +426,11 @@ def _fill_stress(lmp, case: Case, n_grains: int) -> dict[str, Any]:
             break
     speed = _speed_quantile(lmp, FILL_SETTLED_QUANTILE)
     sliding = int(lmp.fix_scalar("fric"))
+    # a shrunk frictionless packing re-compacts under its weight and leaves a void under the
+    # top of the cell (the rim there moves in): how far below the rim the highest grain is
+    mob = lmp.type == 1
+    top = float(np.max(lmp.x[mob, 1] + lmp.radius[mob], initial=-np.inf))
+    top = lmp.comm.allreduce(top, op=MPI.MAX)
     ppar = lmp.fix_peratom("fric")[:, 0]
     ppar_sum = lmp.comm.allreduce(float(np.sum(ppar[lmp.type == 1])) if ppar.size else 0.0)
     lmp.commands(fill_commands(case.friction, case.cell.gap_m, "lay"))
@@ -433,7 +439,8 @@ def _fill_stress(lmp, case: Case, n_grains: int) -> dict[str, Any]:
         raise NumericalError(f"filling: {lmp.natoms} grains after removing the ring and the plug, "
                              f"{n_grains} before (grains crossed the ring?)")
     return {"fill_time_s": steps * nm.dt_s, "fill_grains_still_sliding": sliding,
-            "fill_speed_q99_m_s": speed, "fill_mean_p_par_pa": ppar_sum / max(1, n_grains)}
+            "fill_speed_q99_m_s": speed, "fill_mean_p_par_pa": ppar_sum / max(1, n_grains),
+            "fill_top_gap_m": case.cell.r_out_m - top}
 
 
 #: The standing cell has settled when this fraction of the grains moves slower than

@@ -234,6 +234,10 @@ def test_filling_stress_locks_the_weight_of_the_standing_cell_into_the_layer(tmp
     # this packing is shrunk to 0.75: under its weight it compacts and its top avalanches,
     # so the standing cell does not settle within fill_s; the summary says how fast it moved
     assert 0 < s["fill_speed_q99_m_s"] < 0.2
+    # ... and leaves a void under the top of the cell: the column 2 r_out high shrinks by the
+    # gaps the shrink opened, about 1 - 0.75 / 0.806 of its height (2.1 mm here; 1.7 measured)
+    est = 2 * case.cell.r_out_m * (1 - 0.75 / 0.806)
+    assert 0.5 * est < s["fill_top_gap_m"] < 2 * est, (s["fill_top_gap_m"], est)
     assert s["regime"] == 1 and s["n_grains_removed"] == 0
     assert list(read_snapshots(run_dir))[-1].n_grains == s["n_grains_initial"]   # ring and plug removed
 
