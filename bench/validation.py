@@ -292,7 +292,7 @@ def figure_last_state(runs_dir: Path, run_id: str, path: Path, view_m: float = 0
     fig.colorbar(im, ax=axs[1], fraction=0.046)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=60)
     plt.close(fig)
     return True
 

@@ -42,15 +42,16 @@ class InjectionParams:
         absent the packing is prepared (or reused) in ``cases/<name>/packing``.
     stop_when_settled : end the run before ``duration_s`` at the first snapshot where an
         empty finger has broken through to the rim, or where the empty structure has not
-        grown for ``[measure] stable_window_s`` and at most 0.1 % of the grains still slide
-        (summary.json says which: end_reason = duration, settled or breakthrough).
+        grown for ``[measure] stable_window_s`` and at most 0.1 % of the grains still move
+        faster than 1 mm/s (summary.json says which: end_reason = duration, settled,
+        breakthrough, or emptied when every grain has left).
     initial_stress : the layer's stress when the valve opens: "none" (the prepared packing
         as it is, stress-free: the paper's numerical preparation, IV.B) or "filling" (the
         experiment's: the weight of the layer in the standing cell, carried to the plates
         by the Janssen effect and locked in by their static friction when the cell is laid
         flat; coupling/run/filling.py).
     fill_s : longest DEM time of the standing cell for "filling" [s]; it ends earlier once
-        the gravity has reached g and the plate friction holds every grain.
+        the gravity has reached g and 99 % of the grains move slower than 1 mm/s.
     fill_ramp_s : time over which the in-plane gravity of the standing cell grows from 0 to
         g [s] (a slow filling: the friction is mobilised as the weight arrives).
     """
