@@ -64,13 +64,15 @@ class Run:
 
 # The shipped paper cases carry the validated readings (close_packed_deviation, filling);
 # the runs of the diagnosis undo them to show the paper's numerical preparation as it is.
-PAPER_PREP = {"close_packed_deviation": None, "target_fraction_2d": 0.75}
+PAPER_PREP = {"close_packed_deviation": None, "shrink": True, "target_fraction_2d": 0.75}
 NO_FILL = {"injection.initial_stress": "none", "numerics.relax_s": 0.02}
 NOSHRINK = {"close_packed_deviation": None, "shrink": False}
 MIDCELL = {"r_out_m": 0.075}
 MID = {"injection.duration_s": 0.04, "output.snapshot_every_s": 0.005, "output.vtk": False,
        "output.figures": False, "numerics.overlap_pressure": False}
-EQ7 = {"close_packed_deviation": None, "target_fraction_2d": 0.78}       # (1 - 0.032) x 0.8064 = 0.7806: close_packed_deviation's value
+# eq. 7 as 0.78 = (1 - 0.032) x 0.8064 (close_packed_deviation gives 0.7806)
+EQ7 = {"close_packed_deviation": None, "shrink": True, "target_fraction_2d": 0.78}
+MID_PACKING = {"close_packed_deviation": 0.032, "shrink": True}   # what the mid-scale runs were run with
 RUNS = [
     Run("S0_fix1", "defaults (stress-free, 2D fraction 0.75, column V_a)", 2000, PAPER_PREP, {**SCREEN}),
     Run("S1_kappa4", "permeability x4 (bead radius 112 um: the 'diameter' reading of eq. 3)", 2000, PAPER_PREP,
@@ -88,13 +90,17 @@ RUNS = [
         {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.15}),
     Run("G3_078_fill_3k", "eq. 7 (0.78) + filling stress", 3000, EQ7,
         {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.4}),
-    # convergence of the filling reading, in a 0.15 m cell (17 322 grains; 1 kPa): the shipped
-    # paper case's readings (close_packed_deviation, filling, relax 50 ms) with kn x 5, h / 2
-    Run("M1_mid_fill_kn1", "0.15 m cell, paper-case readings, reference", 1000, {}, {**MID}, MIDCELL),
-    Run("M5_mid_fill_kn5", "0.15 m cell, kn x 5, dt / sqrt 5", 1000, {},
+    Run("N2_noshrink_fill_2k", "no shrink (0.806) + filling stress", 2000, NOSHRINK,
+        {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.12}),
+    Run("N3_noshrink_fill_3k", "no shrink (0.806) + filling stress", 3000, NOSHRINK,
+        {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.12}),
+    # convergence of the filling reading, in a 0.15 m cell (17 322 grains; 1 kPa): eq. 7
+    # (close_packed_deviation 0.032), filling, relax 50 ms, with kn x 5, h / 2
+    Run("M1_mid_fill_kn1", "0.15 m cell, eq. 7 (0.032) + filling, reference", 1000, MID_PACKING, {**MID}, MIDCELL),
+    Run("M5_mid_fill_kn5", "0.15 m cell, kn x 5, dt / sqrt 5", 1000, MID_PACKING,
         {**MID, "numerics.kn_N_per_m": 5000.0, "numerics.dt_s": 1.78885e-06, "numerics.steps_per_coupling": 224},
         MIDCELL),
-    Run("M2_mid_fill_h05", "0.15 m cell, grid cell 0.5 mm", 1000, {}, {**MID, "numerics.cell_size_m": 0.0005},
+    Run("M2_mid_fill_h05", "0.15 m cell, grid cell 0.5 mm", 1000, MID_PACKING, {**MID, "numerics.cell_size_m": 0.0005},
         MIDCELL),
 ]
 
@@ -264,7 +270,7 @@ def figure_ri(runs_dir: Path, runs: list[Run], path: Path) -> bool:
 
 
 #: Runs whose last snapshot the report draws (grains, moving ones in red; 2D fraction).
-PICTURES = ("S0_fix1", "F4_078_fillramp", "H15_078_fill_1p5k", "G3_078_fill_3k")
+PICTURES = ("S0_fix1", "F4_078_fillramp", "G3_078_fill_3k", "N2_noshrink_fill_2k", "N3_noshrink_fill_3k")
 
 
 def figure_last_state(runs_dir: Path, run_id: str, path: Path, view_m: float = 0.225) -> bool:
