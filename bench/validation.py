@@ -94,6 +94,10 @@ RUNS = [
         {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.12}),
     Run("N3_noshrink_fill_3k", "no shrink (0.806) + filling stress", 3000, NOSHRINK,
         {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.12}),
+    Run("N25_noshrink_fill_2p5k", "no shrink (0.806) + filling stress", 2500, NOSHRINK,
+        {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.08}),
+    Run("N2s2_noshrink_fill_2k", "no shrink (0.806) + filling stress, packing seed 2", 2000,
+        {**NOSHRINK, "seed": 2}, {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.08}),
     # convergence of the filling reading, in a 0.15 m cell (17 322 grains; 1 kPa): eq. 7
     # (close_packed_deviation 0.032), filling, relax 50 ms, with kn x 5, h / 2
     Run("M1_mid_fill_kn1", "0.15 m cell, eq. 7 (0.032) + filling, reference", 1000, MID_PACKING, {**MID}, MIDCELL),
