@@ -20,7 +20,6 @@ rows, trapezoid rule), so that stored - (in - out) says what the discretisation 
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
@@ -28,6 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from coupling.io import read_timeseries  # noqa: E402
 from coupling.io.snapshots import read_snapshots  # noqa: E402
 from coupling.pressure import PressureSolver  # noqa: E402
 from coupling.run.case import load_case  # noqa: E402
@@ -35,14 +35,6 @@ from coupling.exchange import cell_pressure_gradient  # noqa: E402
 
 RINGS_M = (0.01, 0.03, 0.05, 0.08, 0.11, 0.15, 0.19, 0.215)
 WIDTH_M = 0.01
-
-
-def _rows(run):
-    path = Path(run) / "timeseries.csv"
-    with open(path) as fh:
-        rd = csv.reader(fh)
-        head = [h.split(" [")[0] for h in next(rd)]
-        return [dict(zip(head, map(float, r))) for r in rd]
 
 
 def profiles(run_dir, frozen=True):
@@ -113,10 +105,8 @@ def main(argv=None):
             for r in rows:
                 print(f"  {1e3 * r['r_m']:4.0f} {r['dP']:6.0f} {r['dP_frozen']:9.0f} {r['drho']:+.4f} {r['G']:6.0f} "
                       f"{r['G_w']:6.0f} {r['noise']:7.0f} {r['sliding']:7.2f} {r['ppar']:8.1f} {r['v']:.4f}")
-        ts = _rows(run)
-        t = np.array([r["t_s"] for r in ts])
-        q_in = np.array([r["gas_in_m3_s"] for r in ts])
-        q_out = np.array([r["gas_out_m3_s"] for r in ts])
+        ts = read_timeseries(Path(run) / "timeseries.csv")
+        t, q_in, q_out = ts["t_s"], ts["gas_in_m3_s"], ts["gas_out_m3_s"]
         st0 = out[0][2]
         print("  gas budget (volume at P_atm) [1e-6 m^3]:  t   stored   in   out   stored-(in-out)")
         for (tt, _, st) in out:

@@ -227,11 +227,8 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
                  "relax_grains_still_sliding": int(lmp.fix_scalar("fric")) if relax_steps else None}
         # grains the relaxation pushed over the open rim (the filling stress, opened) leave
         # before the valve opens: the injection starts with the grains inside
-        rr = np.hypot(lmp.x[:, 0], lmp.x[:, 1])
-        out_before = comm.allreduce(int(np.count_nonzero(rr > cell.r_out_m)), op=MPI.SUM)
-        if out_before:
-            lmp.command("delete_atoms region beyond_rim compress no")
-            n_initial -= out_before
+        out_before = _remove_beyond_rim(lmp, comm, cell.r_out_m)
+        n_initial -= out_before
         relax["grains_out_before_valve"] = out_before
         pressure = solver.initial_pressure() if solver is not None else None
         if couple:
@@ -341,11 +338,8 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
             step += steps
             k += 1
             # --- open rim: remove grains beyond it ----------------------------------------
-            rr = np.hypot(lmp.x[:, 0], lmp.x[:, 1])
-            out_local = int(np.count_nonzero(rr > cell.r_out_m))
-            out_all = comm.allreduce(out_local, op=MPI.SUM)
+            out_all = _remove_beyond_rim(lmp, comm, cell.r_out_m)
             if out_all:
-                lmp.command("delete_atoms region beyond_rim compress no")
                 n_removed += out_all
                 need_setup = True          # local atom lists changed: full setup next run
             timers.dem_s += time.perf_counter() - tc
@@ -368,6 +362,16 @@ def run_injection(case: Case, packing, run_dir: Path, *, comm=None, couple: bool
         raise NumericalError(f"grains not conserved: {n_now} in the cell + {n_removed} removed "
                              f"!= {n_initial} at the start (lost atoms)")
     return RunResult(run_dir=run_dir, summary=summary or {}, timers=timers)
+
+
+def _remove_beyond_rim(lmp, comm, r_out_m: float) -> int:
+    """Delete the grains whose centre has passed the open rim (all ranks); how many."""
+    from mpi4py import MPI
+    rr = np.hypot(lmp.x[:, 0], lmp.x[:, 1])
+    out = comm.allreduce(int(np.count_nonzero(rr > r_out_m)), op=MPI.SUM)
+    if out:
+        lmp.command("delete_atoms region beyond_rim compress no")
+    return out
 
 
 def gas_step(solver, pressure, fields, fields_old, dt_s):
