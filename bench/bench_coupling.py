@@ -24,7 +24,7 @@ from mpi4py import MPI
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from coupling.run.case import load_case  # noqa: E402
 from coupling.run.cli import get_packing, parse_overrides  # noqa: E402
-from coupling.run.driver import run_injection  # noqa: E402
+from coupling.run.injection import InjectionRun  # noqa: E402
 
 
 def main() -> None:
@@ -44,8 +44,8 @@ def main() -> None:
             tmp = Path(comm.bcast(tempfile.mkdtemp() if comm.rank == 0 else None, root=0))
             comm.Barrier()
             t0 = time.perf_counter()
-            res = run_injection(case, packing, tmp, comm=comm, couple=couple, n_steps=args.steps,
-                                write_outputs=False)
+            res = InjectionRun(case, packing, tmp, comm=comm, pressure="auto" if couple else None,
+                               observer=None).run(n_steps=args.steps)
             dt = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
             key = "coupled" if couple else "uncoupled"
             if dt < best.get(key, float("inf")):

@@ -98,6 +98,11 @@ RUNS = [
         {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.08}),
     Run("N2s2_noshrink_fill_2k", "no shrink (0.806) + filling stress, packing seed 2", 2000,
         {**NOSHRINK, "seed": 2}, {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.08}),
+    # breakthrough (paper Fig. 11-14: ~0.3 s at 3 kPa) and Fig. 13 (final r_i 1.7 cm at 1.78 kPa)
+    Run("N3L_noshrink_fill_3k_long", "no shrink (0.806) + filling stress, to breakthrough", 3000, NOSHRINK,
+        {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.4}),
+    Run("N178_noshrink_fill_1p78k", "no shrink (0.806) + filling stress (Fig. 13)", 1780, NOSHRINK,
+        {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.45}),
     # convergence of the filling reading, in a 0.15 m cell (17 322 grains; 1 kPa): eq. 7
     # (close_packed_deviation 0.032), filling, relax 50 ms, with kn x 5, h / 2
     Run("M1_mid_fill_kn1", "0.15 m cell, eq. 7 (0.032) + filling, reference", 1000, MID_PACKING, {**MID}, MIDCELL),

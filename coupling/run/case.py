@@ -162,7 +162,7 @@ class NumericsParams:
     smoothing_passes : binomial smoothing passes of the deposited solid area and momentum
         (coupling.exchange.smooth_sums; 0 = exact disc/cell areas only).
     overlap_pressure : solve the pressure of an interval on a second thread while LIGGGHTS
-        runs it, the drag lagging the pressure by one interval (coupling/run/driver.py).
+        runs it, the drag lagging the pressure by one interval (coupling/run/gas.py).
     relax_s : longest DEM time before the valve opens [s]: the packing, made with the softer
         contacts of the preparation, relaxes its residual overlaps with this case's contacts
         and no gas until the plate friction holds every grain; the injection (t = 0) starts

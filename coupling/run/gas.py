@@ -1,0 +1,141 @@
+"""The gas side of a coupling interval: one pressure stepper with the same interface for the
+synchronous solve and the solve overlapped with the DEM, and the gas budget.
+
+Time pairing of the gas equation (paper eq. 2): the pressure P(t_k) is advanced from
+P(t_{k-1}) over the interval [t_{k-1}, t_k] that has just ended, with the solid fractions at
+its two ends and ITS length, so that the storage term d(phi P)/dt divides each porosity
+change by the time it took (intervals vary: the travel limit, landing on snapshots). The
+first pressure, P(t_0), is the frozen-grain solve over the first interval (the valve opens
+one interval before t = 0, so that the sharp initial front at the inlet does not kick the
+grains).
+
+``SyncPressure``: the drag of interval k uses P(t_k). ``OverlappedPressure``: rank 0 solves
+P(t_k) on a second thread while LIGGGHTS runs interval k (LIGGGHTS runs in C without the GIL,
+so the two use two cores), and the drag of interval k uses P(t_{k-1}): the drag lags the
+pressure by one interval. Both are used as
+
+    P = stepper.first(fields_0, interval_0)          # once, before the first interval
+    stepper.launch(fields_k, interval_k)             # as interval k starts
+    P = stepper.collect(fields_k)                    # after it, at t_k (k >= 1)
+
+and both hand every rank the same pressure (broadcast from rank 0).
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+
+class GridFields(NamedTuple):
+    """The grid fields of one instant: 2D solid fraction and the solid velocity that carries
+    the gas [m/s] (vanishing where there is no medium)."""
+    solid_fraction_2d: np.ndarray
+    ux_m_s: np.ndarray
+    uy_m_s: np.ndarray
+
+
+@dataclass
+class GasBudget:
+    """Gas over the run, as volume at P_atm [m^3]: what came in at the inlet, what left at the
+    rim (summed over the solved intervals) and what was in the layer at t = 0, so that the
+    gas in the layer at any time can be checked against initial + in - out."""
+
+    initial_m3: float = 0.0
+    in_m3: float = 0.0
+    out_m3: float = 0.0
+    stored_m3: float = 0.0          # in the layer after the last solved interval
+
+    def record(self, pressure, in_m3, out_m3, stored_m3):
+        self.in_m3 += in_m3
+        self.out_m3 += out_m3
+        self.stored_m3 = stored_m3
+        return pressure
+
+    @property
+    def excess_m3(self) -> float:
+        """Gas in the layer minus (initial + in - out): what the discretisation lost (> 0: made)."""
+        return self.stored_m3 - (self.initial_m3 + self.in_m3 - self.out_m3)
+
+
+def gas_step(solver, pressure, fields, fields_old, dt_s):
+    """P at the end of one interval of ``dt_s`` [s] whose solid fraction went from
+    ``fields_old[0]`` to ``fields[0]`` (solid velocity ``fields[1:]`` at its end), the gas
+    that came in at the inlet and left at the rim over it, and the gas then in the layer
+    (volumes at P_atm [m^3])."""
+    P = solver.step(pressure, fields[0], fields[1], fields[2], dt_s, solid_fraction_old_2d=fields_old[0])
+    flux = solver.stats.flux
+    return P, flux.inlet_m3_s * dt_s, flux.rim_m3_s * dt_s, solver.gas_content_m3(P, fields[0])
+
+
+class SyncPressure:
+    """P(t_k) solved on rank 0 when interval k has ended; the drag of interval k+1 uses it."""
+
+    def __init__(self, solver, comm, timers, gas: GasBudget | None = None):
+        self.solver, self.comm, self.timers = solver, comm, timers     # solver: rank 0 only
+        self.gas = gas if gas is not None else GasBudget()
+        self.pressure = comm.bcast(solver.initial_pressure() if solver is not None else None, root=0)
+        self.prev: tuple[GridFields, float] | None = None    # fields and length of the last interval
+
+    def first(self, fields: GridFields, interval_s: float) -> np.ndarray:
+        """P(t_0): the valve opened one interval before t = 0 with the grains held still."""
+        tc = time.perf_counter()
+        if self.comm.Get_rank() == 0:
+            self.gas.initial_m3 = self.solver.gas_content_m3(self.pressure, fields[0])
+            self.pressure = self.gas.record(*gas_step(self.solver, self.pressure, fields, fields, interval_s))
+        self.pressure = self.comm.bcast(self.pressure, root=0)
+        self.timers.pressure_s += time.perf_counter() - tc
+        return self.pressure
+
+    def launch(self, fields: GridFields, interval_s: float) -> None:
+        self.prev = (fields, interval_s)
+
+    def collect(self, fields: GridFields) -> np.ndarray:
+        """P(t_k) from P(t_{k-1}) over the interval that just ended: its porosity change over
+        ITS length (eq. 2, storage term)."""
+        tc = time.perf_counter()
+        if self.comm.Get_rank() == 0:
+            old, dt = self.prev
+            self.pressure = self.gas.record(*gas_step(self.solver, self.pressure, fields, old, dt))
+        self.timers.pressure_s += time.perf_counter() - tc
+        self.pressure = self.comm.bcast(self.pressure, root=0)
+        return self.pressure
+
+    def close(self) -> None:
+        pass
+
+
+class OverlappedPressure(SyncPressure):
+    """P(t_k) solved on a second thread of rank 0 while LIGGGHTS runs interval k+1, whose drag
+    therefore uses P(t_{k-1}... t_k): the drag lags the pressure by one interval."""
+
+    def __init__(self, solver, comm, timers, gas: GasBudget | None = None):
+        super().__init__(solver, comm, timers, gas)
+        self.executor = ThreadPoolExecutor(max_workers=1) if solver is not None else None
+        self.pending: Future | None = None
+
+    def launch(self, fields: GridFields, interval_s: float) -> None:
+        # P(t_k) from P(t_{k-1}) over the interval that just ended (its porosity change over
+        # its own length), on the other core while LIGGGHTS runs this interval (ctypes
+        # releases the GIL); the drag of the next interval uses it
+        if self.prev is not None and self.executor is not None:
+            old, dt = self.prev
+            self.pending = self.executor.submit(gas_step, self.solver, self.pressure, fields, old, dt)
+        self.prev = (fields, interval_s)
+
+    def collect(self, fields: GridFields) -> np.ndarray:
+        if self.pending is not None:      # P(t_{k-1}), solved while LIGGGHTS ran the last interval
+            tc = time.perf_counter()
+            self.pressure = self.gas.record(*self.pending.result())
+            self.pending = None
+            self.timers.pressure_s += time.perf_counter() - tc
+        self.pressure = self.comm.bcast(self.pressure, root=0)
+        return self.pressure
+
+    def close(self) -> None:
+        if self.executor is not None:
+            self.executor.shutdown(wait=True)

@@ -1,0 +1,407 @@
+"""The coupled injection run as one object: LIGGGHTS grains + gas pressure + plate friction.
+
+One coupling interval (at most ``numerics.steps_per_coupling`` DEM steps of ``dt_s``, fewer
+when grains move fast, see ``interval_steps``), each step a method of ``InjectionRun``:
+
+1. ``deposit``: every rank deposits its local grains on the grid (exact disc/cell overlaps);
+   the per-cell sums are added over the ranks (one Allreduce), giving the 2D solid fraction
+   and the solid velocity everywhere, identical on all ranks;
+2. the pressure stepper (coupling/run/gas.py) advances the gas pressure implicitly over the
+   interval that just ended (paper eq. 2-3) on rank 0 and broadcasts it, synchronously or
+   beside LIGGGHTS;
+3. ``observe`` at snapshot times: measures, snapshot, VTK, time-series row (rank 0 writes,
+   coupling/run/observe.py), and whether the run has settled or broken through;
+4. ``drag``: every rank computes the drag -grad P / n (eq. 4) of its grains and writes it
+   into LIGGGHTS (``fix drag``, an external force held over the interval);
+5. ``advance``: LIGGGHTS advances the grains: contacts, drag, plate friction (eq. 1, last
+   force), velocity Verlet;
+6. ``open_rim``: grains beyond the open rim are removed and counted.
+
+The drag is explicit over the interval (computed from the grains at its start), so the
+interval is shortened until the fastest grain moves at most ``max_travel_per_coupling``
+(default 20 %) of a grid cell in it; the pressure itself is implicit. In the quickstart,
+5 % instead of 20 %, fixed 25-step intervals, or dt and interval halved change r_i by less
+than 2 % (bench/convergence_quickstart.py).
+
+Before the valve opens (t = 0, ``start``): the filling stress when the case asks for it
+(coupling/run/filling.py), then the packing relaxes without gas until the plate friction
+holds every grain (at most ``relax_s``): the preparation's softer contacts leave overlaps of
+up to a few % of a diameter, whose release under the injection's stiffer contacts would
+otherwise count as grain motion.
+
+What is handed in decides what runs, without flags: ``pressure=None`` runs the same DEM
+(plate friction included) without the gas (no deposition, no pressure, zero drag: the
+benchmark's reference), ``observer=None`` writes nothing (benchmarks), ``run(n_steps=...)``
+stops after that many DEM steps instead of ``duration_s``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coupling.engine.datafile import write_data
+from coupling.errors import NumericalError, UserError
+from coupling.exchange import (carrier_velocity, deposit_sums, drag_forces, fields_from_sums, grain_overlaps,
+                               smooth_sums)
+from coupling.grid import CellGrid
+from coupling.io import write_text_atomic
+from coupling.pressure import PressureSolver
+from coupling.run.case import Case, contact_time_s
+from coupling.run.filling import FROZEN_TYPE, fill_commands, wall_grains
+from coupling.run.gas import GasBudget, GridFields, OverlappedPressure, SyncPressure
+from coupling.run.observe import RunObserver
+
+REPO = Path(__file__).resolve().parents[2]
+LAYER_SCRIPT = REPO / "liggghts_inputs" / "hele_shaw_layer.in"
+
+#: The standing cell has settled when this fraction of the grains moves slower than
+#: FILL_SETTLED_SPEED_M_S [m/s]. A shrunk packing keeps compacting under its weight (its top
+#: avalanches into the gaps): summary.json says how fast its grains still moved.
+FILL_SETTLED_QUANTILE = 0.99
+FILL_SETTLED_SPEED_M_S = 1e-3
+
+_AUTO = "auto"
+
+
+@dataclass
+class Timers:
+    dem_s: float = 0.0
+    deposit_s: float = 0.0
+    pressure_s: float = 0.0
+    drag_s: float = 0.0
+    output_s: float = 0.0
+    intervals: int = 0
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: round(v, 3) for k, v in self.__dict__.items()}
+
+
+@dataclass
+class RunResult:
+    run_dir: Path
+    summary: dict[str, Any]
+    timers: Timers = field(default_factory=Timers)
+
+
+def interval_steps(nm, h_m: float, v_max_m_s: float) -> int:
+    """DEM steps of the next coupling interval: ``steps_per_coupling`` at most, fewer when the
+    fastest grain would travel more than ``max_travel_per_coupling`` of a grid cell (the drag
+    is held over the interval, so the grains must not outrun it), ``min_steps_per_coupling``
+    at least."""
+    n = nm.steps_per_coupling
+    if v_max_m_s > 0.0:
+        n = min(n, int(nm.max_travel_per_coupling * h_m / (v_max_m_s * nm.dt_s)))
+    return max(nm.min_steps_per_coupling, min(n, nm.steps_per_coupling))
+
+
+class InjectionRun:
+    """One coupled injection run of ``case`` from ``packing`` (x_m, y_m, r_m arrays) into
+    ``run_dir`` (created by the caller, empty).
+
+    ``pressure``: "auto" (the case's ``overlap_pressure`` choice), "sync", "overlapped", or
+    None (no gas). ``observer``: "auto" (a RunObserver writing the run folder) or None.
+    """
+
+    def __init__(self, case: Case, packing, run_dir: Path, *, comm=None, pressure: str | None = _AUTO,
+                 observer: Any = _AUTO):
+        from mpi4py import MPI
+        self.comm = MPI.COMM_WORLD if comm is None else comm
+        self.rank = self.comm.Get_rank()
+        self.case, self.run_dir = case, Path(run_dir)
+        nm, cell = case.numerics, case.cell
+        self.x0, self.y0, self.r0 = (np.asarray(packing.x_m, float), np.asarray(packing.y_m, float),
+                                     np.asarray(packing.r_m, float))
+        self.density = case.grains.liggghts_density(cell.gap_m)
+        # the grid holds whole grains centred inside the rim, and what smoothing spreads of them
+        self.grid = CellGrid(r_in_m=cell.r_in_m, r_out_m=cell.r_out_m, h_m=nm.cell_size_m,
+                             margin_m=float(self.r0.max()) + nm.smoothing_passes * nm.cell_size_m)
+        _check_time_step(case, self.r0, self.density)
+        self.n_initial = int(self.x0.size)
+        self.n_removed = 0
+        self.timers = Timers()
+        self.gas = GasBudget()
+        self.total_steps = int(round(case.injection.duration_s / nm.dt_s))
+        self.snap_steps = max(1, int(round(case.output.snapshot_every_s / nm.dt_s)))
+        self._write_start_data()
+        if pressure == _AUTO:
+            pressure = "overlapped" if nm.overlap_pressure else "sync"
+        if pressure not in (None, "sync", "overlapped"):
+            raise ValueError(f"pressure must be 'auto', 'sync', 'overlapped' or None, not {pressure!r}")
+        self.solver = (PressureSolver(self.grid, case.gas_params(), case.solver)
+                       if pressure is not None and self.rank == 0 else None)
+        stepper = {"sync": SyncPressure, "overlapped": OverlappedPressure}.get(pressure)
+        self.stepper = stepper(self.solver, self.comm, self.timers, self.gas) if stepper else None
+        self.observer = (RunObserver(case, self.run_dir, self.grid, progress_total_s=self.total_steps * nm.dt_s,
+                                     rank=self.rank) if observer == _AUTO else observer)
+        self.lmp = None
+        self._need_setup = True
+        self._overlaps = None
+        self.t_wall0 = time.perf_counter()
+
+    # --- set-up ------------------------------------------------------------------------
+    def _write_start_data(self) -> None:
+        case, cell = self.case, self.case.cell
+        margin = 4 * float(self.r0.max()) + 4 * case.numerics.cell_size_m
+        half = cell.r_out_m + margin
+        self.data_file = self.run_dir / "initial.data"
+        if self.rank == 0:
+            write_text_atomic(self.run_dir / "config.toml", case.to_toml())
+            xd, yd, rd, types = self.x0, self.y0, self.r0, None
+            if case.injection.initial_stress == "filling":   # the closed rim and the plugged inlet
+                xw, yw, rw = wall_grains(cell.r_in_m, cell.r_out_m, float(np.median(self.r0)))
+                xd, yd, rd = (np.concatenate([self.x0, xw]), np.concatenate([self.y0, yw]),
+                              np.concatenate([self.r0, rw]))
+                types = np.concatenate([np.ones(self.x0.size, int), np.full(xw.size, FROZEN_TYPE)])
+            write_data(self.data_file, xd, yd, rd, self.density, box_m=(-half, half, -half, half), types=types,
+                       title=f"heleshaw injection start, case {case.name}")
+        self.comm.Barrier()
+
+    def start(self) -> dict[str, Any]:
+        """Open the engine and bring the layer to the moment the valve opens: the filling stress
+        (if asked), the relaxation, the grains the opened rim lets go. Returns what summary.json
+        records of it."""
+        from coupling.engine import Liggghts
+        case, nm, cell = self.case, self.case.numerics, self.case.cell
+        lmp = self.lmp = Liggghts(comm=self.comm, screen=False, log_path=self.run_dir / "log.liggghts")
+        lmp.set_variables({
+            "data_file": self.data_file, "kn_N_per_m": repr(nm.kn_N_per_m), "gamman_per_s": repr(nm.gamman_per_s),
+            "dt_s": repr(nm.dt_s), "skin_m": repr(nm.skin_m), "gamma": repr(case.friction.gamma),
+            "lambda": repr(case.friction.janssen_lambda), "gap_m": repr(cell.gap_m),
+            "gravity_m_s2": repr(case.friction.gravity_m_s2), "stress_every": case.friction.stress_every,
+            "stress_volume": case.friction.stress_volume})
+        lmp.file(LAYER_SCRIPT)
+        # the open rim: grains whose centre passed it are removed (paper section II)
+        lmp.command(f"region beyond_rim cylinder z 0 0 {cell.r_out_m!r} INF INF side out units box")
+        info: dict[str, Any] = {}
+        if case.injection.initial_stress == "filling":
+            tc = time.perf_counter()
+            info = self._fill_stress()
+            self.timers.dem_s += time.perf_counter() - tc
+        info.update(self._relax())
+        # grains the relaxation pushed over the open rim (the filling stress, opened) leave
+        # before the valve opens: the injection starts with the grains inside
+        out_before = self._remove_beyond_rim()
+        self.n_initial -= out_before
+        info["grains_out_before_valve"] = out_before
+        if out_before:
+            self._need_setup = True
+        return info
+
+    def _relax(self) -> dict[str, Any]:
+        """Before the valve opens: relax the residual overlaps of the preparation until the
+        plate friction holds every grain, at most ``relax_s``."""
+        nm, lmp = self.case.numerics, self.lmp
+        relax_steps = int(round(nm.relax_s / nm.dt_s))
+        relaxed_steps = 0
+        if relax_steps:
+            lmp.external_forces("drag")[:, :] = 0.0
+            tc = time.perf_counter()
+            chunk = max(1, min(relax_steps, int(round(5e-4 / nm.dt_s))))
+            while relaxed_steps < relax_steps:      # until friction holds every grain
+                lmp.command(f"run {chunk}" + ("" if relaxed_steps == 0 else " pre no post no"))
+                relaxed_steps += chunk
+                if lmp.fix_scalar("fric") == 0.0:
+                    break
+            self.timers.dem_s += time.perf_counter() - tc
+            self._need_setup = False
+        return {"relax_time_s": relaxed_steps * nm.dt_s,
+                "relax_grains_still_sliding": int(lmp.fix_scalar("fric")) if relax_steps else None}
+
+    def _fill_stress(self) -> dict[str, Any]:
+        """The experiment's vertical filling on the run's contacts (coupling/run/filling.py):
+        stand the cell (in-plane gravity ramped up, plates unloaded) until the grains have come
+        to rest (or ``fill_s``), lay it flat, open the rim and the inlet."""
+        from mpi4py import MPI
+        case, nm, lmp, n_grains = self.case, self.case.numerics, self.lmp, self.n_initial
+        chunk = max(1, int(round(5e-4 / nm.dt_s)))
+        lmp.external_forces("drag")[:, :] = 0.0
+        ramp_steps = int(round(case.injection.fill_ramp_s / nm.dt_s))
+        lmp.commands(fill_commands(case.friction, case.cell.gap_m, "stand", lmp.ntimestep, ramp_steps))
+        steps, first = 0, True
+        max_steps = int(round(case.injection.fill_s / nm.dt_s))
+        while steps < max_steps:
+            lmp.command(f"run {chunk}" + ("" if first else " pre no post no"))
+            first = False
+            steps += chunk
+            # settled: 99 % of the grains slower than 1 mm/s (the sliding count is no measure:
+            # grains at the bound of the friction, e.g. under the free top, flicker)
+            if steps >= ramp_steps and _speed_quantile(lmp, FILL_SETTLED_QUANTILE) < FILL_SETTLED_SPEED_M_S:
+                break
+        speed = _speed_quantile(lmp, FILL_SETTLED_QUANTILE)
+        sliding = int(lmp.fix_scalar("fric"))
+        # a shrunk frictionless packing re-compacts under its weight and leaves a void under the
+        # top of the cell (the rim there moves in): how far below the rim the highest grain is
+        mob = lmp.type == 1
+        top = float(np.max(lmp.x[mob, 1] + lmp.radius[mob], initial=-np.inf))
+        top = lmp.comm.allreduce(top, op=MPI.MAX)
+        ppar = lmp.fix_peratom("fric")[:, 0]
+        ppar_sum = lmp.comm.allreduce(float(np.sum(ppar[lmp.type == 1])) if ppar.size else 0.0)
+        lmp.commands(fill_commands(case.friction, case.cell.gap_m, "lay"))
+        lmp.command("delete_atoms group frozen compress no")
+        if lmp.natoms != n_grains:
+            raise NumericalError(f"filling: {lmp.natoms} grains after removing the ring and the plug, "
+                                 f"{n_grains} before (grains crossed the ring?)")
+        return {"fill_time_s": steps * nm.dt_s, "fill_grains_still_sliding": sliding,
+                "fill_speed_q99_m_s": speed, "fill_mean_p_par_pa": ppar_sum / max(1, n_grains),
+                "fill_top_gap_m": case.cell.r_out_m - top}
+
+    # --- the steps of one coupling interval -------------------------------------------------
+    def check_finite(self, t_s: float) -> None:
+        x, v = self.lmp.x, self.lmp.v
+        if not (np.all(np.isfinite(x[:, :2])) and np.all(np.isfinite(v[:, :2]))):
+            nm = self.case.numerics
+            raise NumericalError(f"grain positions or velocities became NaN/inf at t = {t_s:.6f} s "
+                                 f"(time step {nm.dt_s:g} s too large for kn = {nm.kn_N_per_m:g} N/m?)")
+
+    def deposit(self) -> GridFields:
+        """Grains -> grid: the solid fraction and the solid velocity that carries the gas,
+        summed over the ranks, smoothed. The overlaps are kept for the drag (the grains stay
+        put until it is computed)."""
+        from mpi4py import MPI
+        tc = time.perf_counter()
+        grid, nm = self.grid, self.case.numerics
+        x, v, r = self.lmp.x, self.lmp.v, self.lmp.radius
+        self._overlaps = grain_overlaps(grid, x[:, 0], x[:, 1], r)
+        sums = deposit_sums(grid, x[:, 0], x[:, 1], r, v[:, 0], v[:, 1], overlaps=self._overlaps)
+        packed = np.concatenate(sums)
+        total = np.empty_like(packed)
+        self.comm.Allreduce(packed, total, op=MPI.SUM)
+        m = grid.n * grid.n
+        area, area_vx, area_vy = smooth_sums(grid, total[:m], total[m:2 * m], total[2 * m:],
+                                             passes=nm.smoothing_passes)
+        rho2d, ux, uy = fields_from_sums(grid, area, area_vx, area_vy)
+        # solid velocity in the gas equation: vanishes where there is no medium
+        fields = GridFields(rho2d, *carrier_velocity(grid, rho2d, ux, uy, nm.drag_rho_min_2d))
+        self.timers.deposit_s += time.perf_counter() - tc
+        return fields
+
+    def drag(self, pressure, fields: GridFields | None) -> None:
+        """Grid -> grains: the drag of eq. (4), held over the next interval (zero without gas)."""
+        ext = self.lmp.external_forces("drag")
+        ext[:, :] = 0.0
+        if fields is None or not ext.shape[0]:
+            return
+        tc = time.perf_counter()
+        x, r = self.lmp.x, self.lmp.radius
+        fx, fy = drag_forces(self.grid, pressure, fields[0], x[:, 0], x[:, 1], r, self.case.cell.gap_m,
+                             rho_min_2d=self.case.numerics.drag_rho_min_2d, overlaps=self._overlaps)
+        ext[:, 0] = fx
+        ext[:, 1] = fy
+        self.timers.drag_s += time.perf_counter() - tc
+
+    def next_interval(self, step: int, total_steps: int) -> int:
+        """DEM steps of the next interval: as long as allowed, as short as the fastest grain
+        needs, landing on snapshots and on the end."""
+        from mpi4py import MPI
+        v = self.lmp.v
+        v_max = self.comm.allreduce(float(np.sqrt(np.max(v[:, 0] ** 2 + v[:, 1] ** 2, initial=0.0))), op=MPI.MAX)
+        steps = interval_steps(self.case.numerics, self.grid.h_m, v_max)
+        return min(steps, self.snap_steps - step % self.snap_steps, total_steps - step)
+
+    def advance(self, steps: int) -> None:
+        tc = time.perf_counter()
+        self.lmp.command(f"run {steps}" + ("" if self._need_setup else " pre no post no"))
+        self._need_setup = False
+        self.timers.dem_s += time.perf_counter() - tc
+
+    def open_rim(self) -> int:
+        """Remove the grains beyond the open rim; how many."""
+        tc = time.perf_counter()
+        out = self._remove_beyond_rim()
+        if out:
+            self.n_removed += out
+            self._need_setup = True          # local atom lists changed: full setup next run
+        self.timers.dem_s += time.perf_counter() - tc
+        return out
+
+    def _remove_beyond_rim(self) -> int:
+        from mpi4py import MPI
+        rr = np.hypot(self.lmp.x[:, 0], self.lmp.x[:, 1])
+        out = self.comm.allreduce(int(np.count_nonzero(rr > self.case.cell.r_out_m)), op=MPI.SUM)
+        if out:
+            self.lmp.command("delete_atoms region beyond_rim compress no")
+        return out
+
+    def observe(self, t_s: float, pressure, fields, done: bool) -> str:
+        """Snapshot, measures, row; why the run stops here ("duration": it does not)."""
+        to = time.perf_counter()
+        self.observer.observe(self, t_s, pressure, fields)
+        reason = "duration"
+        if not done and self.case.injection.stop_when_settled:
+            reason = self.comm.bcast(self.observer.stop_reason() if self.rank == 0 else None, root=0)
+        self.timers.output_s += time.perf_counter() - to
+        return reason
+
+    # --- the run ----------------------------------------------------------------------------
+    def run(self, n_steps: int | None = None) -> RunResult:
+        """Start, run the coupled intervals until ``duration_s`` (or ``n_steps`` DEM steps), the
+        layer has settled, broken through or emptied; write the summary; close the engine."""
+        total_steps = self.total_steps if n_steps is None else int(n_steps)
+        gas, obs, nm = self.stepper, self.observer, self.case.numerics
+        try:
+            info = self.start()
+            self.t_wall0 = time.perf_counter()
+            pressure = gas.pressure if gas else None
+            fields, end_reason, step, k = None, "duration", 0, 0
+            while True:
+                t_s = step * nm.dt_s
+                self.check_finite(t_s)
+                if gas:
+                    fields = self.deposit()
+                    if k > 0:
+                        pressure = gas.collect(fields)
+                done = step >= total_steps
+                if obs is not None and (step % self.snap_steps == 0 or done):
+                    end_reason = self.observe(t_s, pressure, fields, done)
+                    done = done or end_reason != "duration"
+                if done:
+                    break
+                steps = self.next_interval(step, total_steps)
+                if gas and k == 0:
+                    pressure = gas.first(fields, steps * nm.dt_s)
+                self.drag(pressure, fields)
+                if gas:
+                    gas.launch(fields, steps * nm.dt_s)
+                self.advance(steps)
+                step, k = step + steps, k + 1
+                self.open_rim()
+                if self.n_removed >= self.n_initial:   # the gas blew the whole layer out
+                    end_reason = "emptied"
+                    break
+            self.timers.intervals = k
+            summary = None
+            if obs is not None:
+                summary = obs.finish(self, time.perf_counter() - self.t_wall0, {**info, "end_reason": end_reason})
+            n_now = self.lmp.natoms
+            summary = self.comm.bcast(summary, root=0)
+        finally:
+            if gas:
+                gas.close()
+            if self.lmp is not None:
+                self.lmp.close()
+        if n_now + self.n_removed != self.n_initial:
+            raise NumericalError(f"grains not conserved: {n_now} in the cell + {self.n_removed} removed "
+                                 f"!= {self.n_initial} at the start (lost atoms)")
+        return RunResult(run_dir=self.run_dir, summary=summary or {}, timers=self.timers)
+
+
+def _speed_quantile(lmp, q: float) -> float:
+    """The q-quantile of the mobile grains' speeds [m/s] over all ranks (gathered: it is
+    asked every 0.5 ms of the standing cell only)."""
+    v, t = lmp.v, lmp.type
+    speeds = np.hypot(v[:, 0], v[:, 1])[t == 1]
+    allv = lmp.comm.allgather(speeds)
+    allv = np.concatenate(allv) if allv else speeds
+    return float(np.quantile(allv, q)) if allv.size else 0.0
+
+
+def _check_time_step(case: Case, r_m: np.ndarray, density: float) -> None:
+    t_contact = contact_time_s(float(r_m.min()), density, case.numerics.kn_N_per_m)
+    if case.numerics.dt_s > t_contact / 10.0:
+        raise UserError(f"[numerics] dt_s={case.numerics.dt_s:g} s does not resolve the contact time "
+                        f"{t_contact:.3g} s of the smallest grains of this packing; use dt_s <= {t_contact / 10:.3g}")

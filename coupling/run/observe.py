@@ -1,0 +1,234 @@
+"""What a coupled run writes while it runs: snapshots, VTK, timeseries.csv rows, the progress
+line, and summary.json at the end (``RunObserver``). The run object (coupling/run/injection.py)
+hands it the grains and the fields at each snapshot time; the measures are computed here,
+once, from what the snapshot holds.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coupling.errors import NumericalError
+from coupling.io import TimeseriesWriter, write_json_atomic, write_snapshot, write_vtk
+from coupling.io.snapshots import Snapshot
+from coupling.measure import MEASURE_UNITS, Measurer, summarize_series
+from coupling.pressure import permeability_from_solid_fraction_2d
+
+#: Columns of timeseries.csv beyond the measures, with units.
+EXTRA_UNITS = {
+    "t_s": "s", "p_inlet_pa": "Pa", "p_mid_pa": "Pa", "n_grains": "1", "n_removed": "1",
+    "gas_in_m3_s": "m^3/s", "gas_out_m3_s": "m^3/s", "n_sliding": "1", "ke_J": "J",
+    "v_max_m_s": "m/s", "max_overlap_frac": "1", "newton_iterations": "1", "wall_s": "s",
+    "gas_in_total_m3": "m^3", "gas_out_total_m3": "m^3", "gas_excess_m3": "m^3", "n_moving": "1",
+}
+
+#: A grain "moves" (timeseries.csv n_moving, the settled test) above this speed [m/s]. The
+#: fix's sliding count is no measure of motion: grains at the bound of their friction flicker
+#: between stick and slide at rest, as most do in a layer that carries a filling stress.
+MOVING_SPEED_M_S = 1e-3
+
+#: A settled layer: at most this fraction of the grains still moving.
+SETTLED_MOVING_FRACTION = 1e-3
+
+
+class Progress:
+    """One status line on stderr: simulated time, ETA, r_i, grains removed."""
+
+    def __init__(self, total_s: float, enabled: bool):
+        self.total = total_s
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self.last_print = -1.0
+
+    def update(self, t_s: float, r_i_m: float, removed: int, regime: Any) -> None:
+        if not self.enabled:
+            return
+        wall = time.perf_counter() - self.t0
+        frac = min(1.0, t_s / self.total)
+        eta = wall * (1 - frac) / frac if frac > 0 else float("nan")
+        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+        ri = "-" if not np.isfinite(r_i_m) else f"{1e3 * r_i_m:.1f} mm"
+        line = (f"[{bar}] t={t_s:.4f}/{self.total:.4f} s  ETA {eta:6.0f} s  r_i={ri}  "
+                f"regime={regime}  removed={removed}")
+        if self.tty:
+            print("\r" + line, end="", file=sys.stderr, flush=True)
+        elif frac - self.last_print >= 0.1 or frac >= 1.0:
+            print(line, file=sys.stderr, flush=True)
+            self.last_print = frac
+
+    def done(self) -> None:
+        if self.enabled and self.tty:
+            print(file=sys.stderr)
+
+
+def settled_reason(rows, case) -> str:
+    """Why a run may stop at its last snapshot: "breakthrough" (an empty finger joins the
+    inlet to the rim: regime 4, paper III), "settled" (the empty structure has not grown for
+    ``[measure] stable_window_s``, paper's "stabilized", and at most 0.1 % of the grains
+    still move faster than 1 mm/s: the rest of the layer is at rest), else "duration"."""
+    last = rows[-1]
+    if last.get("breakthrough"):
+        return "breakthrough"
+    if len(rows) < 2 or last.get("regime") == 1 and last["t_s"] < case.measure.stable_window_s:
+        return "duration"
+    series = summarize_series(rows, case.measure, case.cell.r_out_m)
+    moving = last.get("n_moving", 0) / max(1, last.get("n_grains", 1))
+    if math.isfinite(series["t_stable_s"]) and moving <= SETTLED_MOVING_FRACTION:
+        return "settled"
+    return "duration"
+
+
+def max_overlap_fraction(x, y, r) -> float:
+    """Largest contact overlap as a fraction of the smaller diameter of the pair."""
+    from scipy.spatial import cKDTree
+    if x.size < 2:
+        return 0.0
+    pts = np.column_stack([x, y])
+    pairs = cKDTree(pts).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    if pairs.size == 0:
+        return 0.0
+    i, j = pairs[:, 0], pairs[:, 1]
+    dist = np.hypot(x[i] - x[j], y[i] - y[j])
+    overlap = r[i] + r[j] - dist
+    return float(max(0.0, np.max(overlap / (2.0 * np.minimum(r[i], r[j])))))
+
+
+def gather_grains(lmp, comm) -> dict[str, np.ndarray] | None:
+    """All grains on rank 0, sorted by ID (None on other ranks)."""
+    fric = lmp.fix_peratom("fric")
+    drag = lmp.external_forces("drag")
+    local = {
+        "id": lmp.id.astype(np.int64), "x_m": lmp.x[:, 0].copy(), "y_m": lmp.x[:, 1].copy(),
+        "r_m": lmp.radius.copy(), "vx_m_s": lmp.v[:, 0].copy(), "vy_m_s": lmp.v[:, 1].copy(),
+        "p_par_pa": fric[:, 0].copy(), "friction_N": np.hypot(fric[:, 1], fric[:, 2]),
+        "sliding": fric[:, 4].astype(np.int8), "fx_drag_N": drag[:, 0].copy(), "fy_drag_N": drag[:, 1].copy(),
+        "rmass": lmp.rmass.copy(),
+    }
+    parts = comm.gather(local, root=0)
+    if comm.Get_rank() != 0:
+        return None
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in local}
+    order = np.argsort(cat["id"])
+    return {k: a[order] for k, a in cat.items()}
+
+
+class RunObserver:
+    """Snapshots, VTK, timeseries.csv and summary.json of one run folder (rank 0 writes; every
+    rank takes part in gathering the grains). ``rows`` holds the timeseries rows written so far
+    (rank 0), from which the run decides whether it has settled."""
+
+    def __init__(self, case, run_dir: Path, grid, *, progress_total_s: float, rank: int):
+        self.case, self.run_dir, self.grid, self.rank = case, Path(run_dir), grid, rank
+        self.rows: list[dict[str, Any]] = []
+        self.index = 0
+        self.measurer: Measurer | None = None
+        self.ts: TimeseriesWriter | None = None
+        self.progress = Progress(progress_total_s, case.output.progress and rank == 0)
+
+    def observe(self, run, t_s: float, pressure, fields) -> dict[str, Any] | None:
+        """Snapshot ``index`` at ``t_s`` [s] of ``run`` (an InjectionRun: its engine, grains
+        removed so far, pressure solver, gas budget): write it, measure it, append its row."""
+        lmp, comm = run.lmp, run.comm
+        grains = gather_grains(lmp, comm)
+        n_sliding = lmp.fix_scalar("fric")
+        index = self.index
+        self.index += 1
+        if comm.Get_rank() != 0:
+            return None
+        case, grid = self.case, self.grid
+        cell, nm = case.cell, case.numerics
+        overlap = max_overlap_fraction(grains["x_m"], grains["y_m"], grains["r_m"])
+        if overlap > nm.max_overlap_fraction:
+            raise NumericalError(f"contact overlap {overlap:.3f} of a diameter at t = {t_s:.5f} s exceeds "
+                                 f"max_overlap_fraction = {nm.max_overlap_fraction} (kn_N_per_m = {nm.kn_N_per_m:g} too soft?)")
+        if fields is None:   # uncoupled reference run: fields from the grains, no gas
+            from coupling.exchange import deposit
+            fields = deposit(grid, grains["x_m"], grains["y_m"], grains["r_m"], grains["vx_m_s"], grains["vy_m_s"])
+        if pressure is None:
+            pressure = np.full(grid.shape, case.injection.p_atm_pa)
+        snap = {
+            "t_s": t_s, "r_in_m": cell.r_in_m, "r_out_m": cell.r_out_m, "h_m": grid.h_m,
+            "grid_margin_m": grid.margin_m,
+            "pressure_pa": pressure, "solid_fraction_2d": fields[0], "ux_m_s": fields[1], "uy_m_s": fields[2],
+            "permeability_m2": permeability_from_solid_fraction_2d(fields[0], case.gas.bead_radius_m,
+                                                                   case.gas.rho_min_3d),
+            "overpressure_pa": case.injection.overpressure_pa, "p_atm_pa": case.injection.p_atm_pa,
+            "gap_m": cell.gap_m, "bead_radius_m": case.gas.bead_radius_m,
+            **{k: grains[k] for k in ("id", "x_m", "y_m", "r_m", "vx_m_s", "vy_m_s", "p_par_pa", "friction_N",
+                                     "sliding", "fx_drag_N", "fy_drag_N")},
+        }
+        write_snapshot(self.run_dir, index, **snap)
+        snapshot = Snapshot(index=index, arrays={k: np.asarray(v) for k, v in snap.items()})
+        if self.measurer is None:
+            self.measurer = Measurer(snapshot, case.measure)
+        values = self.measurer.measure(snapshot)
+        if case.output.vtk:
+            write_vtk(self.run_dir, snapshot)
+        row = {"t_s": t_s, **values}
+        solver, gas = run.solver, run.gas
+        if solver is not None:
+            flux = solver.boundary_fluxes(pressure, fields[0], fields[1], fields[2])
+            row["gas_in_m3_s"] = flux.inlet_m3_s
+            row["gas_out_m3_s"] = flux.rim_m3_s
+            # the budget of the solved pressure (with overlap_pressure one interval behind t_s)
+            row["gas_in_total_m3"] = gas.in_m3
+            row["gas_out_total_m3"] = gas.out_m3
+            row["gas_excess_m3"] = gas.excess_m3
+            row["p_mid_pa"] = float(solver.pressure_at_radius(pressure, 0.5 * (cell.r_in_m + cell.r_out_m)))
+            row["newton_iterations"] = getattr(solver.stats, "newton_iterations", 0) if solver.stats else 0
+        row["p_inlet_pa"] = case.injection.p_atm_pa + case.injection.overpressure_pa
+        v2 = grains["vx_m_s"] ** 2 + grains["vy_m_s"] ** 2
+        row.update(n_grains=int(grains["id"].size), n_removed=run.n_removed, n_sliding=int(n_sliding),
+                   n_moving=int(np.count_nonzero(v2 > MOVING_SPEED_M_S ** 2)),
+                   ke_J=float(0.5 * np.sum(grains["rmass"] * v2)), v_max_m_s=float(np.sqrt(v2.max(initial=0.0))),
+                   max_overlap_frac=overlap, wall_s=round(time.perf_counter() - run.t_wall0, 3))
+        if self.ts is None:
+            units = {**MEASURE_UNITS, **EXTRA_UNITS}
+            columns = (["t_s"] + [c for c in values if c != "t_s"]
+                       + [c for c in EXTRA_UNITS if c not in values and c != "t_s"])
+            self.ts = TimeseriesWriter(self.run_dir / "timeseries.csv", columns, units)
+        self.ts.append(row)
+        self.rows.append(row)
+        self.progress.update(t_s, row.get("r_i_m", float("nan")), run.n_removed, row.get("regime"))
+        return row
+
+    def stop_reason(self) -> str:
+        """``settled_reason`` of the rows so far (rank 0)."""
+        return settled_reason(self.rows, self.case)
+
+    def finish(self, run, wall_s: float, extra: dict[str, Any]) -> dict[str, Any] | None:
+        """summary.json (and the figures) from the rows; rank 0 returns the summary."""
+        self.progress.done()
+        if self.rank != 0:
+            return None
+        case, rows = self.case, self.rows
+        series = summarize_series(rows, case.measure, case.cell.r_out_m)
+        last = rows[-1]
+        summary = {
+            "case": case.name, "overpressure_pa": case.injection.overpressure_pa,
+            "regime": series["regime"],
+            **{k: last.get(k) for k in ("r_i_m", "r_c_m", "r_d_m", "r_min_m", "r_max_m", "ratio", "A_i_m2",
+                                       "A_c_m2", "k", "r_front_m")},
+            "t_stable_s": series["t_stable_s"], "t_breakthrough_s": series["t_breakthrough_s"],
+            "t_front_at_rim_s": series["t_front_at_rim_s"],
+            "n_grains_initial": run.n_initial, "n_grains_final": int(last["n_grains"]),
+            "n_grains_removed": run.n_removed, "simulated_s": last["t_s"], "wall_time_s": round(wall_s, 2),
+            "wall_time_breakdown_s": run.timers.as_dict(), "mpi_ranks": run.comm.Get_size(),
+            "p_mid_pa_final": last.get("p_mid_pa"), **extra,
+        }
+        summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()}
+        write_json_atomic(self.run_dir / "summary.json", summary)
+        if case.output.figures:
+            from coupling.io import plot_run
+            try:
+                plot_run(self.run_dir, case.measure)
+            except Exception as exc:  # figures are not worth losing a finished run over
+                print(f"heleshaw run: warning: figures not written: {exc}", file=sys.stderr)
+        return summary
