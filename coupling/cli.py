@@ -22,6 +22,7 @@ SUBCOMMAND_MODULES = [
     "coupling.prepare.cli",     # heleshaw prepare CASE [--out DIR]
     "coupling.run.cli",         # heleshaw run CASE [--out DIR]
     "coupling.analysis_cli",    # heleshaw analyze RUN_DIR / heleshaw plot RUN_DIR
+    "coupling.sweep.cli",       # heleshaw sweep CASE --overpressure-pa ... / --collect DIR
 ]
 
 
