@@ -15,12 +15,14 @@ import numpy as np
 
 
 def write_data(path: str | os.PathLike, x_m, y_m, radius_m, density, *,
-               box_m: tuple[float, float, float, float], types=None,
+               box_m: tuple[float, float, float, float], types=None, ids=None, velocities=None,
                z_half_m: float = 5e-4, title: str = "heleshaw 2D packing") -> None:
     """Write a data file atomically (temporary name, then rename).
 
     ``box_m`` = (xlo, xhi, ylo, yhi); ``density`` scalar or per grain; ``types``
-    per grain (default all 1).
+    per grain (default all 1); ``ids`` per grain (default 1..n); ``velocities`` = (vx, vy)
+    [m/s] per grain writes a Velocities section (angular velocities 0: the contacts and the
+    plate friction exert no torque). Numbers are written with repr: read back exactly.
     """
     x = np.asarray(x_m, float)
     y = np.asarray(y_m, float)
@@ -38,8 +40,13 @@ def write_data(path: str | os.PathLike, x_m, y_m, radius_m, density, *,
     lines = [title, "", f"{n} atoms", "2 atom types", "",
              f"{float(xlo)!r} {float(xhi)!r} xlo xhi", f"{float(ylo)!r} {float(yhi)!r} ylo yhi",
              f"{-float(z_half_m)!r} {float(z_half_m)!r} zlo zhi", "", "Atoms", ""]
-    body = "\n".join(f"{i + 1} {int(t[i])} {float(2 * r[i])!r} {float(rho[i])!r} {float(x[i])!r} {float(y[i])!r} 0.0"
+    idx = np.arange(1, n + 1) if ids is None else np.asarray(ids, np.int64)
+    body = "\n".join(f"{int(idx[i])} {int(t[i])} {float(2 * r[i])!r} {float(rho[i])!r} {float(x[i])!r} {float(y[i])!r} 0.0"
                      for i in range(n))
+    if velocities is not None:
+        vx, vy = (np.asarray(a, float) for a in velocities)
+        body += "\n\nVelocities\n\n" + "\n".join(
+            f"{int(idx[i])} {float(vx[i])!r} {float(vy[i])!r} 0.0 0.0 0.0 0.0" for i in range(n))
     p = Path(path)
     tmp = p.with_name(p.name + ".tmp")
     tmp.write_text("\n".join(lines) + "\n" + body + "\n")
@@ -53,7 +60,8 @@ def read_data(path: str | os.PathLike) -> dict[str, np.ndarray]:
         start = next(i for i, l in enumerate(text) if l.strip() == "Atoms") + 1
     except StopIteration:
         raise ValueError(f"{path}: no Atoms section") from None
-    rows = [l.split() for l in text[start:] if l.strip()]
+    end = next((i for i, l in enumerate(text) if i >= start and l.strip() == "Velocities"), len(text))
+    rows = [l.split() for l in text[start:end] if l.strip()]
     rows = [r for r in rows if r[0].isdigit()]
     a = np.array(rows, dtype=float).reshape(-1, 7)
     order = np.argsort(a[:, 0])

@@ -127,6 +127,8 @@ class InjectionRun:
         self.gas = GasBudget()
         self.total_steps = int(round(case.injection.duration_s / nm.dt_s))
         self.snap_steps = max(1, int(round(case.output.snapshot_every_s / nm.dt_s)))
+        self.packing_folder = getattr(packing, "folder", None)
+        self.packing_summary = dict(getattr(packing, "summary", {}) or {})
         self._write_start_data()
         if pressure == _AUTO:
             pressure = "overlapped" if nm.overlap_pressure else "sync"
@@ -161,15 +163,12 @@ class InjectionRun:
                        title=f"heleshaw injection start, case {case.name}")
         self.comm.Barrier()
 
-    def start(self) -> dict[str, Any]:
-        """Open the engine and bring the layer to the moment the valve opens: the filling stress
-        (if asked), the relaxation, the grains the opened rim lets go. Returns what summary.json
-        records of it."""
+    def _open_engine(self, data_file: Path, log_name: str = "log.liggghts"):
         from coupling.engine import Liggghts
         case, nm, cell = self.case, self.case.numerics, self.case.cell
-        lmp = self.lmp = Liggghts(comm=self.comm, screen=False, log_path=self.run_dir / "log.liggghts")
+        lmp = self.lmp = Liggghts(comm=self.comm, screen=False, log_path=self.run_dir / log_name)
         lmp.set_variables({
-            "data_file": self.data_file, "kn_N_per_m": repr(nm.kn_N_per_m), "gamman_per_s": repr(nm.gamman_per_s),
+            "data_file": data_file, "kn_N_per_m": repr(nm.kn_N_per_m), "gamman_per_s": repr(nm.gamman_per_s),
             "dt_s": repr(nm.dt_s), "skin_m": repr(nm.skin_m), "gamma": repr(case.friction.gamma),
             "lambda": repr(case.friction.janssen_lambda), "gap_m": repr(cell.gap_m),
             "gravity_m_s2": repr(case.friction.gravity_m_s2), "stress_every": case.friction.stress_every,
@@ -177,12 +176,19 @@ class InjectionRun:
         lmp.file(LAYER_SCRIPT)
         # the open rim: grains whose centre passed it are removed (paper section II)
         lmp.command(f"region beyond_rim cylinder z 0 0 {cell.r_out_m!r} INF INF side out units box")
-        info: dict[str, Any] = {}
-        if case.injection.initial_stress == "filling":
-            tc = time.perf_counter()
-            info = self._fill_stress()
-            self.timers.dem_s += time.perf_counter() - tc
-        info.update(self._relax())
+        return lmp
+
+    def start(self) -> dict[str, Any]:
+        """Open the engine and bring the layer to the moment the valve opens: the filling stress
+        (if asked, or its state kept from an earlier run of the same packing: coupling/run/valve.py),
+        the relaxation, the grains the opened rim lets go. Returns what summary.json records."""
+        if self.case.injection.initial_stress == "filling":
+            return self._start_filled()
+        self._open_engine(self.data_file)
+        info = self._relax()
+        return self._let_go(info)
+
+    def _let_go(self, info: dict[str, Any]) -> dict[str, Any]:
         # grains the relaxation pushed over the open rim (the filling stress, opened) leave
         # before the valve opens: the injection starts with the grains inside
         out_before = self._remove_beyond_rim()
@@ -191,6 +197,44 @@ class InjectionRun:
         if out_before:
             self._need_setup = True
         return info
+
+    def _start_filled(self) -> dict[str, Any]:
+        from coupling.run import valve
+        from coupling.run.observe import gather_grains
+        path = valve.cache_path(self.packing_folder, valve.valve_key(self.case, self.packing_summary))
+        state = None
+        if self.rank == 0 and path is not None and path.is_file():
+            state = valve.load(path)
+        state = self.comm.bcast(state, root=0)
+        if state is None:                     # make it: fill, relax, open
+            self._open_engine(self.data_file, "log.fill.liggghts")
+            tc = time.perf_counter()
+            info = self._fill_stress()
+            self.timers.dem_s += time.perf_counter() - tc
+            info = self._let_go({**info, **self._relax()})
+            grains = gather_grains(self.lmp, self.comm)
+            self.lmp.close()
+            self.lmp = None
+            kept = False
+            if self.rank == 0 and path is not None:
+                kept = valve.save(path, grains, info)
+            info["valve_state"] = "made and kept" if self.comm.bcast(kept, root=0) else "made"
+            state = self.comm.bcast((grains, info) if self.rank == 0 else None, root=0)
+        else:
+            state[1]["valve_state"] = "reused"
+        grains, info = state
+        self.n_initial = int(grains["id"].size)
+        valve_data = self.run_dir / "valve.data"
+        if self.rank == 0:
+            half = self.case.cell.r_out_m + 4 * float(self.r0.max()) + 4 * self.case.numerics.cell_size_m
+            write_data(valve_data, grains["x_m"], grains["y_m"], grains["r_m"], self.density,
+                       box_m=(-half, half, -half, half), ids=grains["id"],
+                       velocities=(grains["vx_m_s"], grains["vy_m_s"]),
+                       title=f"heleshaw state at the valve, case {self.case.name}")
+        self.comm.Barrier()
+        self._open_engine(valve_data)
+        self._need_setup = True
+        return dict(info)
 
     def _relax(self) -> dict[str, Any]:
         """Before the valve opens: relax the residual overlaps of the preparation until the

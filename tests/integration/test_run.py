@@ -253,3 +253,23 @@ def test_a_cell_blown_empty_ends_the_run_cleanly(tmp_path, tiny_packing):
     assert s["end_reason"] == "emptied"
     assert s["n_grains_removed"] == s["n_grains_initial"] and s["regime"] == 4
     assert s["simulated_s"] < 0.1
+
+
+def test_filled_state_is_kept_and_reused_with_the_same_numbers(tmp_path, tiny_packing):
+    """The state at the valve (filling stress, relaxation) is made once per packing and
+    settings and reused (coupling/run/valve.py): the run that reuses it gives the numbers of
+    the run that made it, to the last digit, and another overpressure reuses it too."""
+    fill = {"initial_stress": "filling", "fill_s": 0.004, "fill_ramp_s": 0.002, "duration_s": 0.004}
+    kw = dict(numerics={"overlap_pressure": False, "relax_s": 0.003, "gamman_per_s": 1.0})  # own key
+    a, da, _ = run_case(tmp_path / "a", tiny_packing, injection={**fill, "overpressure_pa": 70.0}, **kw)
+    b, db, _ = run_case(tmp_path / "b", tiny_packing, injection={**fill, "overpressure_pa": 70.0}, **kw)
+    c, _, _ = run_case(tmp_path / "c", tiny_packing, injection={**fill, "overpressure_pa": 30.0}, **kw)
+    assert a.summary["valve_state"] == "made and kept"
+    assert b.summary["valve_state"] == "reused" and c.summary["valve_state"] == "reused"
+    drop = {"wall_time_s", "wall_time_breakdown_s", "valve_state"}
+    assert {k: v for k, v in a.summary.items() if k not in drop} == {k: v for k, v in b.summary.items() if k not in drop}
+    ta, tb = read_timeseries(da / "timeseries.csv"), read_timeseries(db / "timeseries.csv")
+    for k in ta:
+        if k not in ("wall_s", "_units"):
+            assert np.array_equal(ta[k], tb[k], equal_nan=True), k
+    assert c.summary["fill_mean_p_par_pa"] == a.summary["fill_mean_p_par_pa"]
