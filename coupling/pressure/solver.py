@@ -244,6 +244,18 @@ class PressureSolver:
         self._last_solid_fraction = rho_new.copy()
         return P
 
+    def forget_history(self) -> None:
+        """Drop what the solver carries from one call to the next (the AMG hierarchy, the
+        Newton warm start, the last solid fraction): the next call starts as a fresh solver
+        would. A checkpoint does this (coupling/run/checkpoint.py), so that a run resumed from
+        it, whose solver is fresh, gives the numbers of the run that wrote it."""
+        self._ml = None
+        self._ml_diag = None
+        self._rebuild_next = True
+        self._history = None
+        self._last_solid_fraction = None
+        self._last_phi = None
+
     def steady(self, solid_fraction_2d, *, pressure_guess_pa=None) -> np.ndarray:
         """Steady pressure [Pa] on a frozen layer: div(P kappa/mu grad P) = 0 (no solid motion).
 

@@ -144,6 +144,35 @@ class InjectionRun:
         self._need_setup = True
         self._overlaps = None
         self.t_wall0 = time.perf_counter()
+        self._stop: str | None = None          # the signal that asked the run to stop
+        self._last_checkpoint_s = 0.0
+        self._resume: dict | None = None       # a loaded checkpoint to continue from
+
+    @classmethod
+    def resume(cls, case: Case, run_dir: Path, *, comm=None) -> "InjectionRun":
+        """The run of RUN_DIR continued from its checkpoint (coupling/run/checkpoint.py), with
+        ``case`` (its config.toml, a longer duration allowed)."""
+        from coupling.run import checkpoint
+        from mpi4py import MPI
+        comm = MPI.COMM_WORLD if comm is None else comm
+        ck, err = None, None
+        if comm.Get_rank() == 0:
+            try:
+                ck = checkpoint.load(run_dir)
+            except FileNotFoundError:
+                err = f"{run_dir}: no checkpoint to resume from ({checkpoint.FILE})"
+            except (OSError, ValueError, KeyError) as exc:
+                err = f"{run_dir}/{checkpoint.FILE}: unreadable checkpoint ({exc})"
+        err = comm.bcast(err, root=0)
+        if err:
+            raise UserError(err)
+        ck = comm.bcast(ck, root=0)
+        meta = ck["meta"]
+        packing = checkpoint.CheckpointPacking(*ck["packing0"], meta.get("packing_summary", {}),
+                                               meta.get("packing_folder"))
+        run = cls(case, packing, run_dir, comm=comm)
+        run._resume = ck
+        return run
 
     # --- set-up ------------------------------------------------------------------------
     def _write_start_data(self) -> None:
@@ -213,8 +242,6 @@ class InjectionRun:
             self.timers.dem_s += time.perf_counter() - tc
             info = self._let_go({**info, **self._relax()})
             grains = gather_grains(self.lmp, self.comm)
-            self.lmp.close()
-            self.lmp = None
             kept = False
             if self.rank == 0 and path is not None:
                 kept = valve.save(path, grains, info)
@@ -224,17 +251,29 @@ class InjectionRun:
             state[1]["valve_state"] = "reused"
         grains, info = state
         self.n_initial = int(grains["id"].size)
-        valve_data = self.run_dir / "valve.data"
+        self._reopen_from(grains, "valve.data", "state at the valve")
+        return dict(info)
+
+    def _reopen_from(self, grains: dict | None, name: str, what: str) -> None:
+        """A fresh LIGGGHTS on ``grains`` (rank 0's gathered arrays; None elsewhere), written
+        repr-exact with their velocities to RUN_DIR/``name``: the restart point of the kept
+        valve state and of every checkpoint."""
+        if self.lmp is not None:
+            self.lmp.close()
+            self.lmp = None
+        path = self.run_dir / name
         if self.rank == 0:
             half = self.case.cell.r_out_m + 4 * float(self.r0.max()) + 4 * self.case.numerics.cell_size_m
-            write_data(valve_data, grains["x_m"], grains["y_m"], grains["r_m"], self.density,
+            write_data(path, grains["x_m"], grains["y_m"], grains["r_m"], self.density,
                        box_m=(-half, half, -half, half), ids=grains["id"],
                        velocities=(grains["vx_m_s"], grains["vy_m_s"]),
-                       title=f"heleshaw state at the valve, case {self.case.name}")
+                       title=f"heleshaw {what}, case {self.case.name}")
         self.comm.Barrier()
-        self._open_engine(valve_data)
+        self._open_engine(path)
         self._need_setup = True
-        return dict(info)
+        if self._overlaps is not None:      # the atoms are in the file's order now
+            x, r = self.lmp.x, self.lmp.radius
+            self._overlaps = grain_overlaps(self.grid, x[:, 0], x[:, 1], r)
 
     def _relax(self) -> dict[str, Any]:
         """Before the valve opens: relax the residual overlaps of the preparation until the
@@ -383,28 +422,46 @@ class InjectionRun:
 
     # --- the run ----------------------------------------------------------------------------
     def run(self, n_steps: int | None = None) -> RunResult:
-        """Start, run the coupled intervals until ``duration_s`` (or ``n_steps`` DEM steps), the
-        layer has settled, broken through or emptied; write the summary; close the engine."""
+        """Start (or continue from a checkpoint), run the coupled intervals until ``duration_s``
+        (or ``n_steps`` DEM steps), the layer has settled, broken through or emptied; write the
+        summary; close the engine. SIGINT/SIGTERM end the interval under way, write a
+        checkpoint and raise KeyboardInterrupt."""
         total_steps = self.total_steps if n_steps is None else int(n_steps)
         gas, obs, nm = self.stepper, self.observer, self.case.numerics
+        handlers = {}
         try:
-            info = self.start()
-            self.t_wall0 = time.perf_counter()
-            pressure = gas.pressure if gas else None
-            fields, end_reason, step, k = None, "duration", 0, 0
+            if self._resume is not None:
+                info, (step, k, pressure, fields) = self._restore(self._resume)
+                resumed = True
+            else:
+                info = self.start()
+                self.t_wall0 = time.perf_counter()
+                pressure = gas.pressure if gas else None
+                fields, step, k = None, 0, 0
+                resumed = False
+            handlers = _catch_stop_signals(self)
+            end_reason = "duration"
             while True:
-                t_s = step * nm.dt_s
-                self.check_finite(t_s)
-                if gas:
-                    fields = self.deposit()
-                    if k > 0:
-                        pressure = gas.collect(fields)
-                done = step >= total_steps
-                if obs is not None and (step % self.snap_steps == 0 or done):
-                    end_reason = self.observe(t_s, pressure, fields, done)
-                    done = done or end_reason != "duration"
-                if done:
-                    break
+                if not resumed:
+                    t_s = step * nm.dt_s
+                    self.check_finite(t_s)
+                    if gas:
+                        fields = self.deposit()
+                        if k > 0:
+                            pressure = gas.collect(fields)
+                    done = step >= total_steps
+                    snapshot = obs is not None and (step % self.snap_steps == 0 or done)
+                    if snapshot:
+                        end_reason = self.observe(t_s, pressure, fields, done)
+                        done = done or end_reason != "duration"
+                    if done:
+                        break
+                    stop = self.comm.allreduce(1 if self._stop else 0) > 0
+                    if stop or (snapshot and self._checkpoint_due(t_s)):
+                        self.checkpoint(step, k, pressure, fields, info)
+                        if stop:
+                            raise KeyboardInterrupt(f"stopped by {self._stop or 'a signal on another rank'}")
+                resumed = False
                 steps = self.next_interval(step, total_steps)
                 if gas and k == 0:
                     pressure = gas.first(fields, steps * nm.dt_s)
@@ -424,6 +481,7 @@ class InjectionRun:
             n_now = self.lmp.natoms
             summary = self.comm.bcast(summary, root=0)
         finally:
+            _restore_signals(handlers)
             if gas:
                 gas.close()
             if self.lmp is not None:
@@ -432,6 +490,84 @@ class InjectionRun:
             raise NumericalError(f"grains not conserved: {n_now} in the cell + {self.n_removed} removed "
                                  f"!= {self.n_initial} at the start (lost atoms)")
         return RunResult(run_dir=self.run_dir, summary=summary or {}, timers=self.timers)
+
+    # --- checkpoints ----------------------------------------------------------------------
+    def _checkpoint_due(self, t_s: float) -> bool:
+        every = self.case.output.checkpoint_every_s
+        return every > 0 and t_s - self._last_checkpoint_s >= every - 0.5 * self.case.numerics.dt_s
+
+    def checkpoint(self, step: int, k: int, pressure, fields, info: dict) -> None:
+        """Write RUN_DIR/checkpoint.npz at this instant (after its snapshot) and continue from
+        it, as a resumed run would (coupling/run/checkpoint.py)."""
+        from coupling.run import checkpoint
+        from coupling.run.observe import gather_grains
+        to = time.perf_counter()
+        grains = gather_grains(self.lmp, self.comm)
+        gas, obs = self.stepper, self.observer
+        prev = gas.prev if gas is not None else None
+        if self.rank == 0:
+            state = {
+                "step": step, "k": k, "t_s": step * self.case.numerics.dt_s, "n_removed": self.n_removed,
+                "n_initial": self.n_initial, "info": info, "timers": self.timers.as_dict(),
+                "wall_elapsed_s": time.perf_counter() - self.t_wall0,
+                "gas": {k_: getattr(self.gas, k_) for k_ in ("initial_m3", "in_m3", "out_m3", "stored_m3")},
+                "observer": obs.state() if obs is not None else None,
+                "packing_summary": self.packing_summary,
+                "packing_folder": str(self.packing_folder) if self.packing_folder else None,
+            }
+            checkpoint.save(self.run_dir, grains=grains, packing0=(self.x0, self.y0, self.r0), pressure=pressure,
+                            fields=fields, prev_fields=prev[0] if prev else None,
+                            prev_interval_s=prev[1] if prev else None, state=state)
+        self._last_checkpoint_s = step * self.case.numerics.dt_s
+        if self.solver is not None:
+            self.solver.forget_history()       # as the fresh solver of a resumed run
+        self._reopen_from(grains, "restart.data", f"checkpoint at t = {step * self.case.numerics.dt_s:.6f} s")
+        self.timers.output_s += time.perf_counter() - to
+
+    def _restore(self, ck: dict):
+        """Continue from a loaded checkpoint: the engine on its grains, the counters, the gas,
+        the observer. Returns (info, (step, k, pressure, fields))."""
+        from coupling.run.gas import GridFields
+        meta = ck["meta"]
+        self.n_removed, self.n_initial = int(meta["n_removed"]), int(meta["n_initial"])
+        for key, v in meta["timers"].items():
+            setattr(self.timers, key, v)
+        for key, v in meta["gas"].items():
+            setattr(self.gas, key, v)
+        pressure = ck["pressure"]
+        fields = GridFields(*ck["fields"]) if ck["fields"] is not None else None
+        if self.stepper is not None:
+            self.stepper.pressure = pressure
+            self.stepper.prev = ((GridFields(*ck["prev"]), meta["prev_interval_s"])
+                                 if ck["prev"] is not None else None)
+        if self.observer is not None and meta.get("observer") is not None:
+            self.observer.restore(meta["observer"])
+        self._last_checkpoint_s = float(meta["t_s"])
+        self._overlaps = ()                 # recomputed on the restored atoms below
+        self._reopen_from(ck["grains"] if self.rank == 0 else None, "restart.data",
+                          f"checkpoint at t = {meta['t_s']:.6f} s")
+        self.t_wall0 = time.perf_counter() - float(meta["wall_elapsed_s"])
+        return dict(meta["info"]), (int(meta["step"]), int(meta["k"]), pressure, fields)
+
+
+def _catch_stop_signals(run: InjectionRun) -> dict:
+    """SIGINT and SIGTERM ask the run to stop at the end of the interval under way (with a
+    checkpoint) instead of killing it mid-step; only in the main thread (signal's rule)."""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def ask(signum, _frame):
+        run._stop = signal.Signals(signum).name
+
+    return {sig: signal.signal(sig, ask) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
+def _restore_signals(handlers: dict) -> None:
+    import signal
+    for sig, h in handlers.items():
+        signal.signal(sig, h)
 
 
 def _speed_quantile(lmp, q: float) -> float:

@@ -199,6 +199,29 @@ class RunObserver:
         self.progress.update(t_s, row.get("r_i_m", float("nan")), run.n_removed, row.get("regime"))
         return row
 
+    def state(self) -> dict[str, Any]:
+        """What a checkpoint keeps of the observer (rank 0)."""
+        return {"index": self.index, "rows": self.rows, "columns": self.ts.columns if self.ts else None}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Continue after a checkpoint: the rows written until then (timeseries.csv rewritten
+        with exactly them: rows a killed run wrote after its checkpoint are dropped), the next
+        snapshot index, the measurer of snapshot 0."""
+        from coupling.io import read_snapshot
+        from coupling.io.snapshots import snapshot_paths
+        self.index = int(state["index"])
+        if self.rank != 0:
+            return
+        self.rows = list(state["rows"])
+        if state["columns"] is not None:
+            self.ts = TimeseriesWriter(self.run_dir / "timeseries.csv", state["columns"],
+                                       {**MEASURE_UNITS, **EXTRA_UNITS})
+            for row in self.rows:
+                self.ts.append(row)
+        paths = snapshot_paths(self.run_dir)
+        if paths:
+            self.measurer = Measurer(read_snapshot(paths[0]), self.case.measure)
+
     def stop_reason(self) -> str:
         """``settled_reason`` of the rows so far (rank 0)."""
         return settled_reason(self.rows, self.case)
