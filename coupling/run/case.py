@@ -208,15 +208,21 @@ class NumericsParams:
 @dataclass(frozen=True, kw_only=True)
 class OutputParams:
     """snapshot_every_s: interval of snapshots, measures and time-series rows [s];
-    vtk / figures: write VTK series and PNG figures; progress: show a progress line."""
+    vtk / figures: write VTK series and PNG figures; progress: show a progress line;
+    checkpoint_every_s: simulated time between checkpoints [s] (at the first snapshot after
+    it; 0: only when the run is interrupted; coupling/run/checkpoint.py)."""
 
     snapshot_every_s: float = 0.005
     vtk: bool = True
     figures: bool = True
     progress: bool = True
+    checkpoint_every_s: float = 0.05
 
     def __post_init__(self):
         require_positive(self, "snapshot_every_s")
+        v = self.checkpoint_every_s
+        if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise ValueError(f"checkpoint_every_s must be a finite number >= 0 (0: only when interrupted), got {v!r}")
 
 
 TABLES: dict[str, type] = {
