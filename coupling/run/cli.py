@@ -22,8 +22,10 @@ from coupling.errors import NumericalError, UserError
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("run", help="run the coupled air injection of a case",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("case", help="case folder (with case.toml) or case file")
+    p.add_argument("case", nargs="?", help="case folder (with case.toml) or case file")
     p.add_argument("--out", help="run folder (must not exist or be empty)")
+    p.add_argument("--resume", metavar="RUN_DIR",
+                   help="continue RUN_DIR from its last checkpoint (a longer --set injection.duration_s allowed)")
     p.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
                    help="override one case parameter, e.g. --set numerics.kn_N_per_m=5000 (repeatable)")
     p.set_defaults(func=main)
@@ -99,6 +101,11 @@ def main(args: argparse.Namespace) -> int:
     from coupling.run.case import load_case
     from coupling.run.driver import default_run_dir, run_injection, write_status
 
+    if getattr(args, "resume", None):
+        from coupling.run.resume import resume_main
+        return resume_main(args)
+    if not args.case:
+        raise UserError("give a CASE (or --resume RUN_DIR)")
     comm = MPI.COMM_WORLD
     rank = comm.Get_rank()
     case = load_case(args.case, parse_overrides(args.set))          # validates everything
@@ -121,7 +128,10 @@ def main(args: argparse.Namespace) -> int:
         return 3
     except KeyboardInterrupt:
         if rank == 0:
-            write_status(run_dir, "interrupted")
+            resumable = (run_dir / "checkpoint.npz").is_file()
+            write_status(run_dir, "interrupted",
+                         reason=("checkpoint written: heleshaw run --resume to continue" if resumable
+                                 else "interrupted before the first checkpoint"))
         raise
     except UserError as exc:
         if rank == 0:

@@ -170,6 +170,8 @@ class InjectionRun:
         meta = ck["meta"]
         packing = checkpoint.CheckpointPacking(*ck["packing0"], meta.get("packing_summary", {}),
                                                meta.get("packing_folder"))
+        import dataclasses
+        case = dataclasses.replace(case, name=meta.get("case_name", case.name))
         run = cls(case, packing, run_dir, comm=comm)
         run._resume = ck
         return run
@@ -512,7 +514,7 @@ class InjectionRun:
                 "wall_elapsed_s": time.perf_counter() - self.t_wall0,
                 "gas": {k_: getattr(self.gas, k_) for k_ in ("initial_m3", "in_m3", "out_m3", "stored_m3")},
                 "observer": obs.state() if obs is not None else None,
-                "packing_summary": self.packing_summary,
+                "packing_summary": self.packing_summary, "case_name": self.case.name,
                 "packing_folder": str(self.packing_folder) if self.packing_folder else None,
             }
             checkpoint.save(self.run_dir, grains=grains, packing0=(self.x0, self.y0, self.r0), pressure=pressure,

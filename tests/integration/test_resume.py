@@ -72,3 +72,79 @@ def test_run_resumed_from_its_checkpoint_matches_the_uninterrupted_run(tmp_path,
         assert json.loads(str(z["meta"]))["t_s"] == pytest.approx(0.004)
     rb = InjectionRun.resume(case, b).run()
     assert_same_run(a, b, ra.summary, rb.summary, ignore=("valve_state",))
+
+
+def _cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "coupling.cli", *args], capture_output=True, text=True,
+                          errors="replace", timeout=600, **kw)
+
+
+def _checkpoint_time(run_dir: Path) -> float:
+    try:
+        with np.load(run_dir / "checkpoint.npz") as z:
+            return float(json.loads(str(z["meta"]))["t_s"])
+    except (OSError, ValueError, KeyError):
+        return -1.0
+
+
+@pytest.fixture()
+def cli_case(tmp_path, case_folder):
+    d = tmp_path / "case"
+    d.mkdir()
+    text = (case_folder / "case.toml").read_text()
+    text = text.replace("[injection]", f"[injection]\npacking_dir = \"{case_folder / 'packing'}\"\nstop_when_settled = false")
+    text = text.replace("duration_s = 0.01", "duration_s = 0.04").replace("overpressure_pa = 1000.0", "overpressure_pa = 70.0")
+    text = text.replace("[output]", "[output]\ncheckpoint_every_s = 0.006")
+    (d / "case.toml").write_text(text)
+    return d
+
+
+def test_run_killed_at_half_time_resumes_to_the_uninterrupted_result(tmp_path, cli_case):
+    ref = tmp_path / "ref"
+    proc = _cli("run", str(cli_case), "--out", str(ref))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    run = tmp_path / "killed"
+    p = subprocess.Popen([sys.executable, "-m", "coupling.cli", "run", str(cli_case), "--out", str(run)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 300
+        while _checkpoint_time(run) < 0.018 and time.time() < deadline and p.poll() is None:
+            time.sleep(0.02)
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+    t_ck = _checkpoint_time(run)
+    assert 0.0 < t_ck < 0.04, "the run was not killed between two checkpoints"
+    assert json.loads((run / "status.json").read_text())["status"] == "incomplete"
+    again = _cli("run", "--resume", str(run))
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert f"resuming {run} from t = {t_ck:g} s" in again.stderr
+    sa = json.loads((ref / "summary.json").read_text())
+    sb = json.loads((run / "summary.json").read_text())
+    assert_same_run(ref, run, sa, sb)
+    assert json.loads((run / "status.json").read_text())["status"] == "complete"
+
+
+def test_sigterm_writes_a_checkpoint_and_a_longer_resume_continues(tmp_path, cli_case):
+    run = tmp_path / "term"
+    p = subprocess.Popen([sys.executable, "-m", "coupling.cli", "run", str(cli_case), "--out", str(run),
+                          "--set", "output.checkpoint_every_s=0"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         text=True)
+    deadline = time.time() + 300
+    while len(list((run / "snapshots").glob("snap_*.npz"))) < 4 and time.time() < deadline:
+        time.sleep(0.02)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    status = json.loads((run / "status.json").read_text())
+    assert status["status"] == "interrupted" and "--resume" in status["reason"]
+    t_ck = _checkpoint_time(run)
+    assert t_ck > 0
+    bad = _cli("run", "--resume", str(run), "--set", "friction.gamma=0.5")
+    assert bad.returncode == 2 and "cannot change friction.gamma" in bad.stderr
+    again = _cli("run", "--resume", str(run), "--set", "injection.duration_s=0.05")
+    assert again.returncode == 0, again.stderr[-2000:]
+    s = json.loads((run / "summary.json").read_text())
+    assert s["simulated_s"] == pytest.approx(0.05)
+    ts = read_timeseries(run / "timeseries.csv")
+    assert np.all(np.diff(ts["t_s"]) > 0)                 # no row written twice
