@@ -32,12 +32,12 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pyamg
 import scipy.sparse as sp
 
 from coupling.errors import NumericalError
 from coupling.grid import CellGrid
 from coupling.pressure.geometry import boundary_geometry, domain_area_fraction
+from coupling.pressure.linalg import build_hierarchy, norm, pcg
 from coupling.pressure.params import GasParams, InvalidInputError, SolverParams
 from coupling.pressure.permeability import carman_kozeny
 
@@ -496,7 +496,7 @@ class PressureSolver:
         for attempt in (0, 1):
             if self._rebuild_next or self._ml is None:
                 ts = time.perf_counter()
-                self._ml = _build_hierarchy(J)
+                self._ml = build_hierarchy(J)
                 self._ml_diag = diag.copy()
                 self._builds += 1
                 self._rebuild_next = False
@@ -508,8 +508,8 @@ class PressureSolver:
                 # the Galerkin products of the matrix the hierarchy was built from.
                 self._ml.levels[0].A = J
                 fresh = False
-            x, its, ok, rel, tiny, err = _pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
-                                              to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
+            x, its, ok, rel, tiny, err = pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
+                                             to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
             if ok and np.all(np.isfinite(x)):
                 # The residual rate says how good the preconditioner is only when CG ran down
                 # to rtol; a solve stopped early by the Pa step tolerance has a large final
@@ -567,7 +567,7 @@ class PressureSolver:
             cut_adv = None
         P = P_old_act.copy() if guess is None else guess.copy()
         Q = P * P
-        scale = (_norm(g) + _norm(store_old) + _norm(mcoef * P)) or 1.0
+        scale = (norm(g) + norm(store_old) + norm(mcoef * P)) or 1.0
 
         def residual(Qv, Pv):
             R = K @ Qv - g
@@ -622,7 +622,7 @@ class PressureSolver:
                 f"last pressure update {stats.max_update_pa:.3g} Pa > tol_pa={sp_.tol_pa} "
                 f"(dt_s={dt}, pressure range {float(P.min()):.6g}..{float(P.max()):.6g} Pa)")
         R = residual(Q, P)
-        stats.residual = _norm(R) / scale
+        stats.residual = norm(R) / scale
         Pfull = self._full(P)
         stats.flux = self._fluxes(Pfull, phi_new, kappa, ux, uy, cut_T, cut_adv)
         if dt is not None:
@@ -635,106 +635,3 @@ class PressureSolver:
         stats.solve_time_s = time.perf_counter() - t0
         self.stats = stats
         return Pfull
-
-
-# ---------------------------------------------------------------------- AMG and CG helpers
-# Why our own CG and V-cycle rather than pyamg.krylov.cg / ml.aspreconditioner: those call
-# BLAS (dot, norms, the dense coarse pseudo-inverse) on every iteration, and a multithreaded
-# OpenBLAS on a busy 2-core machine (DEM ranks beside it) made one solve 10x slower. Here the
-# reductions are numpy einsum loops (no BLAS threads) and the V-cycle calls the hierarchy's
-# own smoothers, restriction, prolongation and coarse solver directly.
-
-def _dot(a, b):
-    return float(np.einsum("i,i->", a, b))
-
-
-def _norm(a):
-    return math.sqrt(_dot(a, a))
-
-
-def _build_hierarchy(A):
-    """Smoothed-aggregation hierarchy for the SPD matrix A.
-
-    ``weighting='local'`` bounds the spectral radius of D^-1 A locally instead of estimating
-    it with Arnoldi (dense BLAS); a coarse level of at most 100 unknowns keeps the dense
-    coarse solve trivial; a forward Gauss-Seidel sweep before and a backward one after keep
-    the V-cycle symmetric (a valid CG preconditioner) at half the cost of symmetric sweeps.
-    """
-    pre = ("gauss_seidel", {"sweep": "forward"})
-    post = ("gauss_seidel", {"sweep": "backward"})
-    ml = pyamg.smoothed_aggregation_solver(
-        A, symmetry="symmetric", max_coarse=100,
-        smooth=("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"}),
-        presmoother=pre, postsmoother=post, improve_candidates=None)
-    # Coarse operators come out as BSR with 1x1 blocks; CSR relaxes and multiplies twice as fast.
-    for level in ml.levels:
-        level.A = level.A.tocsr()
-        if hasattr(level, "P"):
-            level.P = level.P.tocsr()
-            level.R = level.R.tocsr()
-    pyamg.relaxation.smoothing.change_smoothers(ml, pre, post)
-    return ml
-
-
-def _vcycle(ml, lvl, x, b):
-    """One V-cycle on level ``lvl`` of the pyamg hierarchy ``ml``, in place on x."""
-    level = ml.levels[lvl]
-    A = level.A
-    level.presmoother(A, x, b)
-    r = b - A @ x
-    cb = level.R @ r
-    if lvl == len(ml.levels) - 2:
-        cx = ml.coarse_solver(ml.levels[-1].A, cb)
-    else:
-        cx = np.zeros_like(cb)
-        _vcycle(ml, lvl + 1, cx, cb)
-    x += level.P @ cx
-    level.postsmoother(A, x, b)
-
-
-def _pcg(A, b, ml, rtol, maxiter, to_pa, step_tol_pa, first_tol_pa):
-    """CG on A x = b preconditioned by one symmetric V-cycle of ``ml``; x0 = 0.
-
-    Stops when ||b - A x|| <= rtol ||b||, or when a CG step changes x by less than
-    ``step_tol_pa`` everywhere (in Pa, through ``to_pa``). If already the FIRST iterate is
-    below ``first_tol_pa`` everywhere, returns at once with ``tiny=True``.
-
-    Returns (x, iterations, converged, final relative residual, tiny, error estimate [Pa]):
-    the estimate is the last step size times q/(1-q), q the observed contraction of the step
-    sizes (0.5 when only one step was taken), capped at 0.9.
-    """
-    x = np.zeros_like(b)
-    bnorm = math.sqrt(_dot(b, b))
-    if bnorm == 0.0:
-        return x, 0, True, 0.0, True, 0.0
-    r = b.copy()
-    z = np.zeros_like(b)
-    _vcycle(ml, 0, z, r)
-    p = z.copy()
-    rz = _dot(r, z)
-    rel = 1.0
-    prev = math.inf
-    for k in range(1, maxiter + 1):
-        Ap = A @ p
-        pAp = _dot(p, Ap)
-        if not (pAp > 0.0):
-            return x, k, False, rel, False, math.inf
-        alpha = rz / pAp
-        x += alpha * p
-        r -= alpha * Ap
-        rel = math.sqrt(_dot(r, r)) / bnorm
-        inc = abs(alpha) * float(np.max(np.abs(p) * to_pa))
-        q = min(inc / prev, 0.9) if k > 1 else 0.5
-        err = inc * q / (1.0 - q)
-        if k == 1 and inc <= first_tol_pa:
-            return x, k, True, rel, True, err
-        if rel <= rtol or inc <= step_tol_pa:
-            return x, k, True, rel, False, err
-        prev = inc
-        z = np.zeros_like(b)
-        _vcycle(ml, 0, z, r)
-        rz_new = _dot(r, z)
-        p *= rz_new / rz
-        p += z
-        rz = rz_new
-    return x, maxiter, False, rel, False, math.inf

@@ -1,0 +1,130 @@
+"""The pressure solver's linear algebra: a smoothed-aggregation AMG hierarchy (pyamg) and
+CG preconditioned by one symmetric V-cycle of it, with the Pa-based stopping rules the Newton
+iteration of coupling/pressure/solver.py needs.
+
+Why our own CG and V-cycle rather than ``pyamg.krylov.cg`` with ``ml.aspreconditioner()``,
+measured side by side (bench/bench_linalg.py: the Newton systems of the full-scale grid,
+159 036 unknowns, the same hierarchy, both to the same relative residual): the same
+iteration counts (6, 8, 16) and solutions (within 1e-11 Pa), but pyamg's CG takes 3.1x the
+time (1.53 s against 0.49 s for the three systems, with the BLAS threads pinned by
+coupling/__init__.py, the machine busy with two DEM runs). Besides, the Newton iteration stops
+CG as soon as a step changes the pressure by less than a fraction of tol_pa (in Pa, through
+the 1/(2P) of the Q = P^2 unknowns), which a residual-only CG cannot express.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+import pyamg
+
+__all__ = ["CGResult", "build_hierarchy", "norm", "pcg", "vcycle"]
+
+
+class CGResult(NamedTuple):
+    x: np.ndarray
+    iterations: int
+    converged: bool
+    relative_residual: float
+    tiny: bool
+    error_pa: float
+
+
+def _dot(a, b):
+    return float(np.einsum("i,i->", a, b))
+
+
+def norm(a) -> float:
+    """Euclidean norm without BLAS (an einsum loop: no BLAS threads)."""
+    return math.sqrt(_dot(a, a))
+
+
+def build_hierarchy(A):
+    """Smoothed-aggregation hierarchy for the SPD matrix A.
+
+    ``weighting='local'`` bounds the spectral radius of D^-1 A locally instead of estimating
+    it with Arnoldi (dense BLAS); a coarse level of at most 100 unknowns keeps the dense
+    coarse solve trivial; a forward Gauss-Seidel sweep before and a backward one after keep
+    the V-cycle symmetric (a valid CG preconditioner) at half the cost of symmetric sweeps.
+    """
+    pre = ("gauss_seidel", {"sweep": "forward"})
+    post = ("gauss_seidel", {"sweep": "backward"})
+    ml = pyamg.smoothed_aggregation_solver(
+        A, symmetry="symmetric", max_coarse=100,
+        smooth=("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"}),
+        presmoother=pre, postsmoother=post, improve_candidates=None)
+    # Coarse operators come out as BSR with 1x1 blocks; CSR relaxes and multiplies twice as fast.
+    for level in ml.levels:
+        level.A = level.A.tocsr()
+        if hasattr(level, "P"):
+            level.P = level.P.tocsr()
+            level.R = level.R.tocsr()
+    pyamg.relaxation.smoothing.change_smoothers(ml, pre, post)
+    return ml
+
+
+def vcycle(ml, lvl, x, b):
+    """One V-cycle on level ``lvl`` of the pyamg hierarchy ``ml``, in place on x."""
+    level = ml.levels[lvl]
+    A = level.A
+    level.presmoother(A, x, b)
+    r = b - A @ x
+    cb = level.R @ r
+    if lvl == len(ml.levels) - 2:
+        cx = ml.coarse_solver(ml.levels[-1].A, cb)
+    else:
+        cx = np.zeros_like(cb)
+        vcycle(ml, lvl + 1, cx, cb)
+    x += level.P @ cx
+    level.postsmoother(A, x, b)
+
+
+def pcg(A, b, ml, rtol, maxiter, to_pa, step_tol_pa, first_tol_pa) -> CGResult:
+    """CG on A x = b preconditioned by one symmetric V-cycle of ``ml``; x0 = 0.
+
+    Stops when ||b - A x|| <= rtol ||b||, or when a CG step changes x by less than
+    ``step_tol_pa`` everywhere (in Pa, through ``to_pa``). If already the FIRST iterate is
+    below ``first_tol_pa`` everywhere, returns at once with ``tiny=True``.
+
+    Returns a CGResult (x, iterations, converged, final relative residual, tiny, error
+    estimate [Pa]):
+    the estimate is the last step size times q/(1-q), q the observed contraction of the step
+    sizes (0.5 when only one step was taken), capped at 0.9.
+    """
+    x = np.zeros_like(b)
+    bnorm = math.sqrt(_dot(b, b))
+    if bnorm == 0.0:
+        return CGResult(x, 0, True, 0.0, True, 0.0)
+    r = b.copy()
+    z = np.zeros_like(b)
+    vcycle(ml, 0, z, r)
+    p = z.copy()
+    rz = _dot(r, z)
+    rel = 1.0
+    prev = math.inf
+    for k in range(1, maxiter + 1):
+        Ap = A @ p
+        pAp = _dot(p, Ap)
+        if not (pAp > 0.0):
+            return CGResult(x, k, False, rel, False, math.inf)
+        alpha = rz / pAp
+        x += alpha * p
+        r -= alpha * Ap
+        rel = math.sqrt(_dot(r, r)) / bnorm
+        inc = abs(alpha) * float(np.max(np.abs(p) * to_pa))
+        q = min(inc / prev, 0.9) if k > 1 else 0.5
+        err = inc * q / (1.0 - q)
+        if k == 1 and inc <= first_tol_pa:
+            return CGResult(x, k, True, rel, True, err)
+        if rel <= rtol or inc <= step_tol_pa:
+            return CGResult(x, k, True, rel, False, err)
+        prev = inc
+        z = np.zeros_like(b)
+        vcycle(ml, 0, z, r)
+        rz_new = _dot(r, z)
+        p *= rz_new / rz
+        p += z
+        rz = rz_new
+    return CGResult(x, maxiter, False, rel, False, math.inf)
