@@ -209,7 +209,7 @@ def part_c(steps, sparams):
 def part_d():
     print("\nD. Accuracy at the paper's cell: steady radial flow in a uniform bed (rho_2d = 0.75), 2 kPa")
     from coupling.pressure import permeability_from_solid_fraction_2d
-    from coupling.pressure.geometry import domain_area_fraction
+    from coupling.geometry import domain_area_fraction
     prm = GasParams(overpressure_pa=2000.0)
     hdr = f"{'h mm':>5} | {'max err/dP':>10} {'rms err/dP':>10} | {'flow err in':>11} {'flow err out':>12} | {'P(r_out/2)-Patm':>15} {'exact':>8}"
     print(hdr)

@@ -8,7 +8,7 @@ global grid fields.
 Grains to grid (``deposit``)
     The 2D solid fraction of a cell is the area of all disc/cell intersections in it divided
     by the cell area, computed EXACTLY (closed-form disc/rectangle overlap, see
-    ``coupling.pressure.geometry.disc_cell_overlaps``). No smoothing kernel is applied:
+    ``coupling.geometry.disc_cell_overlaps``). No smoothing kernel is applied:
     the exact overlap is already a kernel of width one grain diameter plus one cell, and it
     conserves area exactly: the sum over cells of ``rho_2d * h^2`` equals the sum of the disc
     areas inside the grid to round-off. Parts of discs outside the grid are clipped (dropped).
@@ -41,7 +41,8 @@ from __future__ import annotations
 import numpy as np
 
 from coupling.grid import CellGrid
-from coupling.pressure.geometry import (StencilOverlaps, boundary_geometry, disc_cell_overlaps,
+from coupling.geometry import interpolate_cell_field as _interpolate
+from coupling.geometry import (StencilOverlaps, boundary_geometry, disc_cell_overlaps,
                                         domain_area_fraction)
 from coupling.pressure.params import InvalidInputError
 
@@ -272,22 +273,15 @@ def _overlaps_of(grid, x_m, y_m, r_m, given):
 
 
 def interpolate_cell_field(grid: CellGrid, field, x_m, y_m) -> np.ndarray:
-    """Bilinear interpolation of a cell-centred field at points (x, y) [m].
+    """Bilinear interpolation of a cell-centred field at points (x, y) [m] (checked arguments;
+    the kernel is ``coupling.geometry.interpolate_cell_field``).
 
     Points beyond the outermost cell centres take the nearest edge values (clamped).
     """
     _check_grid(grid)
     f = _check_field("field", field, grid)
     x, y = _grain_arrays((("x_m", x_m), ("y_m", y_m)))
-    n, h = grid.n, grid.h_m
-    s = np.clip((x - grid.x0_m) / h - 0.5, 0.0, n - 1.0)
-    t = np.clip((y - grid.x0_m) / h - 0.5, 0.0, n - 1.0)
-    i = np.minimum(np.floor(s).astype(np.int64), n - 2)
-    j = np.minimum(np.floor(t).astype(np.int64), n - 2)
-    fs = s - i
-    ft = t - j
-    return ((1 - ft) * ((1 - fs) * f[j, i] + fs * f[j, i + 1])
-            + ft * ((1 - fs) * f[j + 1, i] + fs * f[j + 1, i + 1]))
+    return _interpolate(grid, f, x, y)
 
 
 def carrier_velocity(grid: CellGrid, solid_fraction_2d, ux_m_s, uy_m_s, rho_cut_2d: float = RHO_MIN_2D):

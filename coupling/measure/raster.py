@@ -4,17 +4,10 @@ Both work on a :class:`coupling.grid.CellGrid` (used here as a measurement raste
 finer than the pressure grid) and are vectorised over grains in chunks: each grain touches
 a fixed-size box of pixels around it.
 
-Exact overlap of a disc with an axis-aligned rectangle
-------------------------------------------------------
-For a disc of radius R centred at the origin let F(x, y) be the signed area of the disc
-inside [0, x] x [0, y]. By symmetry F(x, y) = sgn(x) sgn(y) g(|x|, |y|) with, for
-0 <= a, b (clipped to R),
-
-    g(a, b) = m b + P(a) - P(m),   m = min(a, sqrt(R^2 - b^2)),
-    P(t)    = (t sqrt(R^2 - t^2) + R^2 asin(t / R)) / 2     (integral of sqrt(R^2 - t^2)),
-
-and the area inside [x0, x1] x [y0, y1] is F(x1,y1) - F(x0,y1) - F(x1,y0) + F(x0,y0).
-Summed over pixels this reproduces pi R^2 to round-off for a disc inside the raster.
+The overlap areas are those of ``coupling.geometry`` (the mixed second difference of the
+closed-form area of a disc in a quadrant, over each pixel's corners), the kernel the exchange
+deposits the grains with; summed over pixels they give pi R^2 to round-off for a disc inside
+the raster.
 """
 
 from __future__ import annotations
@@ -23,6 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 from coupling.errors import NumericalError, UserError
+from coupling.geometry import disc_cell_areas
 from coupling.grid import CellGrid
 
 # Grain boxes are processed in chunks of at most this many (grain, pixel) pairs: bounds
@@ -67,20 +61,6 @@ def check_covered(grid: CellGrid, x: np.ndarray, y: np.ndarray, r: np.ndarray, *
                         f"{grid.r_out_m:.6g} m; the grid does not cover the cell at grain scale (units not metres?)")
 
 
-def _signed_quadrant_area(dx: np.ndarray, dy: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """F(dx, dy): signed area of the disc (centre 0, radius R) inside [0,dx] x [0,dy]."""
-    a = np.minimum(np.abs(dx), R)
-    b = np.minimum(np.abs(dy), R)
-    R2 = R * R
-    xs = np.sqrt(np.maximum(R2 - b * b, 0.0))
-    m = np.minimum(a, xs)
-
-    def P(t):
-        return 0.5 * (t * np.sqrt(np.maximum(R2 - t * t, 0.0)) + R2 * np.arcsin(np.clip(t / R, -1.0, 1.0)))
-
-    return np.sign(dx) * np.sign(dy) * (m * b + P(a) - P(m))
-
-
 def _boxes(grid: CellGrid, x, y, reach):
     """Lower-left pixel index of each grain's box and the common box size K (pixels a side)."""
     h = grid.h_m
@@ -95,29 +75,14 @@ def _boxes(grid: CellGrid, x, y, reach):
 def disc_coverage(grid: CellGrid, x_m, y_m, r_m) -> np.ndarray:
     """2D solid fraction per pixel: sum over discs of (disc area in pixel) / pixel area.
 
-    Exact overlap (formula in the module docstring). Overlapping discs count twice, as in
-    the project's solid-fraction convention (disc area in the cell / cell area).
-    Returns an array of shape ``grid.shape`` indexed [j, i].
+    The exact overlaps of ``coupling.geometry.disc_cell_areas``, the kernel the exchange
+    deposits the grains with: the measures and the physics compute the solid fraction the
+    same way. Overlapping discs count twice, as in the project's solid-fraction convention
+    (disc area in the cell / cell area). Returns an array of shape ``grid.shape`` indexed [j, i].
     """
     x, y, r = check_grains(x_m, y_m, r_m)
     check_covered(grid, x, y, r)
-    n, h = grid.n, grid.h_m
-    i0, j0, K = _boxes(grid, x, y, r)
-    out = np.zeros(n * n)
-    per = max(1, _CHUNK_PAIRS // ((K + 1) ** 2))
-    k = np.arange(K + 1)
-    for s in range(0, x.size, per):
-        sl = slice(s, s + per)
-        ex = grid.x0_m + (i0[sl, None] + k[None, :]) * h - x[sl, None]      # (N, K+1) x edges rel. centre
-        ey = grid.x0_m + (j0[sl, None] + k[None, :]) * h - y[sl, None]
-        R = r[sl, None, None]
-        F = _signed_quadrant_area(ex[:, :, None], ey[:, None, :], R)       # (N, K+1 [x], K+1 [y])
-        A = F[:, 1:, 1:] - F[:, :-1, 1:] - F[:, 1:, :-1] + F[:, :-1, :-1]  # (N, K [i], K [j])
-        ii = i0[sl, None, None] + k[None, :K, None]
-        jj = j0[sl, None, None] + k[None, None, :K]
-        ok = (ii >= 0) & (ii < n) & (jj >= 0) & (jj < n) & (A > 0)
-        out += np.bincount((jj * n + ii)[ok], weights=A[ok], minlength=n * n)
-    return out.reshape(n, n) / (h * h)
+    return disc_cell_areas(grid, x, y, r) / (grid.h_m * grid.h_m)
 
 
 def disc_blocked(grid: CellGrid, x_m, y_m, r_m, inflate_m: float) -> np.ndarray:

@@ -36,7 +36,7 @@ import scipy.sparse as sp
 
 from coupling.errors import NumericalError
 from coupling.grid import CellGrid
-from coupling.pressure.geometry import boundary_geometry, domain_area_fraction
+from coupling.geometry import boundary_geometry, domain_area_fraction, interpolate_cell_field
 from coupling.pressure.linalg import build_hierarchy, norm, pcg
 from coupling.pressure.params import GasParams, InvalidInputError, SolverParams
 from coupling.pressure.permeability import carman_kozeny
@@ -289,7 +289,6 @@ class PressureSolver:
 
     def pressure_at(self, pressure_pa, x_m, y_m) -> np.ndarray:
         """Pressure [Pa] interpolated (bilinear) at points (x, y) [m]."""
-        from coupling.exchange import interpolate_cell_field
         return interpolate_cell_field(self.grid, self._check_pressure(pressure_pa),
                                       np.atleast_1d(np.asarray(x_m, float)),
                                       np.atleast_1d(np.asarray(y_m, float)))

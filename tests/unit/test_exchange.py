@@ -8,7 +8,7 @@ import pytest
 from coupling import exchange
 from coupling.grid import CellGrid
 from coupling.pressure import InvalidInputError
-from coupling.pressure.geometry import disc_cell_overlaps
+from coupling.geometry import disc_cell_overlaps
 
 H = 1e-3
 GRID = CellGrid(r_in_m=0.003, r_out_m=0.02, h_m=H)      # 42 x 42 cells of 1 mm, origin a corner
@@ -138,7 +138,7 @@ def test_drag_random_bed_equals_force_on_the_mixture():
     gap = 1e-3
     fx, fy = exchange.drag_forces(grid, P, rho, x, y, r, gap)
     gx, gy = exchange.cell_pressure_gradient(grid, P)
-    from coupling.pressure.geometry import domain_area_fraction
+    from coupling.geometry import domain_area_fraction
     f = np.maximum(domain_area_fraction(grid), 0.5)
     w = f * np.minimum(1.0, exchange.effective_solid_fraction(grid, rho) / exchange.RHO_MIN_2D)
     assert fx.sum() == pytest.approx(-gap * grid.cell_area_m2 * np.sum(gx * w), rel=1e-12)
@@ -165,7 +165,7 @@ def test_cell_gradient_exact_for_linear_field_across_cut_faces():
     X, Y = grid.centres()
     P = 1e5 + 300 * X / 1e-3 - 200 * Y / 1e-3
     gx, gy = exchange.cell_pressure_gradient(grid, P)
-    from coupling.pressure.geometry import boundary_geometry
+    from coupling.geometry import boundary_geometry
     geo = boundary_geometry(grid)
     touched = np.zeros(grid.n * grid.n, bool)
     for cf in (geo.inlet_faces, geo.rim_faces):
@@ -187,7 +187,7 @@ def test_gradient_near_the_inlet_converges_with_the_cut_faces():
         gx, gy = exchange.cell_pressure_gradient(grid, P)
         X, Y = grid.centres()
         dPdr = 1000 / (r * math.log(0.003 / 0.02))
-        from coupling.pressure.geometry import boundary_geometry
+        from coupling.geometry import boundary_geometry
         cells = boundary_geometry(grid).inlet_faces.cell
         e = np.hypot(gx.ravel()[cells] - (dPdr * X / r).ravel()[cells],
                      gy.ravel()[cells] - (dPdr * Y / r).ravel()[cells]) / np.abs(dPdr.ravel()[cells])

@@ -14,7 +14,7 @@ import pytest
 
 from coupling.grid import CellGrid
 from coupling.pressure import GasParams, PressureSolver, SolverParams, permeability_from_solid_fraction_2d
-from coupling.pressure.geometry import domain_area_fraction
+from coupling.geometry import domain_area_fraction
 
 R_IN, R_OUT = 0.02, 0.1
 RHO = 0.75

@@ -1,6 +1,9 @@
-"""Circles on the Cartesian ``CellGrid``: exact disc/cell overlaps and the cut-face boundary.
+"""Circles on the Cartesian ``CellGrid``: exact disc/cell overlaps, the cut-face boundary,
+interpolation of cell fields.
 
-Two geometric services, shared by the pressure solver and the grain/grid exchange:
+The one geometry layer of the package, shared by the pressure solver, the grain/grid
+exchange and the measures (which compute the solid fraction with the same overlaps as the
+physics):
 
 1. ``disc_cell_overlaps``: the EXACT area of the intersection of each disc with each grid
    cell it touches, vectorised over many discs. The area of a disc inside the quadrant
@@ -26,7 +29,8 @@ import numpy as np
 
 from coupling.grid import CellGrid
 
-__all__ = ["disc_cell_overlaps", "domain_area_fraction", "BoundaryGeometry", "boundary_geometry"]
+__all__ = ["disc_cell_overlaps", "disc_cell_areas", "domain_area_fraction", "BoundaryGeometry", "boundary_geometry",
+           "StencilOverlaps", "interpolate_cell_field"]
 
 
 def _half_segment(t: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -288,3 +292,34 @@ def boundary_geometry(grid: CellGrid, min_cut_fraction: float = 1e-3) -> Boundar
                             faces_a=np.concatenate(fa), faces_b=np.concatenate(fb),
                             faces_axis=np.concatenate(fx), inlet_faces=inlet_faces,
                             rim_faces=rim_faces)
+
+
+def disc_cell_areas(grid: CellGrid, x_m, y_m, r_m) -> np.ndarray:
+    """Sum over the discs of their exact overlap area with each cell [m^2], shape ``grid.shape``
+    ([j, i]); the parts of discs beyond the grid are dropped."""
+    n = grid.n
+    out = np.zeros(n * n + 1)
+    for o in disc_cell_overlaps(grid, x_m, y_m, r_m):
+        out += np.bincount(o.cells.ravel(), weights=o.areas.ravel(), minlength=n * n + 1)
+    return out[:n * n].reshape(n, n)
+
+
+def interpolate_cell_field(grid: CellGrid, field, x_m, y_m) -> np.ndarray:
+    """Bilinear interpolation of a cell-centred field (shape ``grid.shape``) at points (x, y) [m].
+
+    Points beyond the outermost cell centres take the nearest edge values (clamped).
+    """
+    f = np.asarray(field, dtype=float)
+    if f.shape != grid.shape:
+        raise ValueError(f"field must have the grid's shape {grid.shape}, got {f.shape}")
+    x = np.atleast_1d(np.asarray(x_m, dtype=float))
+    y = np.atleast_1d(np.asarray(y_m, dtype=float))
+    n, h = grid.n, grid.h_m
+    s = np.clip((x - grid.x0_m) / h - 0.5, 0.0, n - 1.0)
+    t = np.clip((y - grid.x0_m) / h - 0.5, 0.0, n - 1.0)
+    i = np.minimum(np.floor(s).astype(np.int64), n - 2)
+    j = np.minimum(np.floor(t).astype(np.int64), n - 2)
+    fs = s - i
+    ft = t - j
+    return ((1 - ft) * ((1 - fs) * f[j, i] + fs * f[j, i + 1])
+            + ft * ((1 - fs) * f[j + 1, i] + fs * f[j + 1, i + 1]))
