@@ -113,6 +113,15 @@ RUNS = [
         MIDCELL),
 ]
 
+#: Full-scale pressure sweeps (heleshaw sweep, the shipped reading: filling stress, unshrunk):
+#: folder under RUNS_DIR, case, arguments. 0.15 s per run (runs end themselves when settled):
+#: a finger that would break through later counts as regime 3 here.
+SWEEPS = [
+    ("sweep_full", "cases/paper_2p34kPa",
+     ["--overpressure-pa", "100,400,1000,1600,2200,2800", "--seeds", "1,2", "--set", "injection.duration_s=0.15",
+      "--set", "output.vtk=false", "--set", "output.figures=false", "--set", "numerics.overlap_pressure=false"]),
+]
+
 #: The paper's numbers (section III, V, VI) the report sets beside ours.
 PAPER = {
     "P1_kpa": 0.20, "P2_kpa": (1.90, 0.1), "P3_kpa": (2.40, 0.1),
@@ -312,6 +321,58 @@ def figure_last_state(runs_dir: Path, run_id: str, path: Path, view_m: float = 0
     return True
 
 
+def sweep_command(runs_dir: Path, name: str, case: str, args: list[str], jobs: int = 1) -> list[str]:
+    return [str(REPO / ".venv" / "bin" / "heleshaw"), "sweep", str(REPO / case), *args, "--jobs", str(jobs),
+            "--out", str(runs_dir / name)]
+
+
+def sweep_section(runs_dir: Path) -> list[str]:
+    """The sweeps' tables (regime, r_i, t_stable per pressure and seed), their thresholds against
+    the experiment's, and their figures (copied into docs/validation/)."""
+    import shutil
+
+    from coupling.sweep.collect import collect_rows, write_outputs
+    out = []
+    for name, case, args in SWEEPS:
+        root = runs_dir / name
+        if not root.is_dir():
+            continue
+        rows = collect_rows(root)
+        if not rows:
+            continue
+        th = write_outputs(root, rows)
+        for png in ("regime_diagram.png", "r_i_t.png"):
+            if (root / png).is_file():
+                shutil.copy(root / png, FIG_DIR / f"{name}_{png}")
+        out += [f"Sweep `{name}` ({len(rows)} runs finished): `heleshaw sweep {case} "
+                + " ".join(args).replace(str(REPO) + "/", "") + " --jobs 2`", "",
+                "| dP [kPa] | seed | regime | ended | simulated [s] | r_i [mm] | r_max/r_min | A_i [cm^2] | k | "
+                "t_stable [s] | grains removed | wall [s] |", "|" + " --- |" * 12]
+        for r in rows:
+            d = root / r["run"]
+            s = json.loads((d / "summary.json").read_text()) if (d / "summary.json").is_file() else {}
+            out.append("| " + " | ".join([
+                f"{r['overpressure_pa'] / 1e3:g}", str(r["seed"]), str(r["regime"]), str(r["end_reason"]),
+                _fmt(s.get("simulated_s"), "{:.3f}"), _fmt(1e3 * r["r_i_m"] if r["r_i_m"] is not None else None, "{:.1f}"),
+                _fmt(s.get("ratio"), "{:.2f}"),
+                _fmt(1e4 * r["A_i_m2"] if r["A_i_m2"] is not None else None, "{:.2f}"), _fmt(r["k"]),
+                _fmt(r["t_stable_s"], "{:.3f}"), str(r["n_grains_removed"]), _fmt(r["wall_s"], "{:.0f}")]) + " |")
+        out += ["", "| threshold | experiment [kPa] | this sweep, mean over seeds [kPa] | seeds | relative error |",
+                "| --- | --- | --- | --- | --- |"]
+        for tname, e in th["thresholds"].items():
+            exp = f"{e['experiment_pa'] / 1e3:g}" + (f" +- {e['experiment_uncertainty_pa'] / 1e3:g}"
+                                                      if e["experiment_uncertainty_pa"] else "")
+            per = "; ".join(f"seed {k_}: " + (f"{v['lo_pa'] / 1e3:g}-{v['hi_pa'] / 1e3:g}" if v["value_pa"] is not None
+                                             else ("below the lowest" if v.get("below_all") else "above the highest"))
+                            for k_, v in e["seeds"].items())
+            mean = "-" if e["mean_pa"] is None else f"{e['mean_pa'] / 1e3:.2f}"
+            rel = "-" if e.get("relative_error") is None else f"{100 * e['relative_error']:+.0f} %"
+            out.append(f"| {tname} | {exp} | {mean} | {per} | {rel} |")
+        out += ["", f"![regime diagram](validation/{name}_regime_diagram.png)",
+                f"![r_i(t)](validation/{name}_r_i_t.png)", ""]
+    return out
+
+
 def report(runs_dir: Path) -> None:
     head = ("| run | what | dP [kPa] | regime | ended | simulated [s] | t_stable [s] | r_i 20 ms [mm] | "
             "r_i end [mm] | grains removed | moving > 1 mm/s at end | p_mid - P_atm at 20 ms [Pa] | k | "
@@ -338,6 +399,14 @@ def report(runs_dir: Path) -> None:
     if prof_start in body and (base / "summary.json").is_file():
         lines = [prof_start, "", *profile_table(base), "", prof_end]
         body = body[:body.index(prof_start)] + "\n".join(lines) + body[body.index(prof_end) + len(prof_end):]
+    sw_start, sw_end = "<!-- sweep:begin -->", "<!-- sweep:end -->"
+    lines = sweep_section(runs_dir)
+    if lines:
+        block = "\n".join([sw_start, "", *lines, sw_end])
+        if sw_start in body and sw_end in body:
+            body = body[:body.index(sw_start)] + block + body[body.index(sw_end) + len(sw_end):]
+        else:
+            body += "\n" + block + "\n"
     DOC.write_text(body)
     print(f"wrote {DOC} ({len(rows)} runs)")
 
@@ -348,11 +417,18 @@ def main(argv=None):
     ap.add_argument("--runs-dir", default=str(REPO / "bench" / "validation_runs"))
     ap.add_argument("--only", default="")
     ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--sweeps", action="store_true", help="run (or resume) the SWEEPS instead of the RUNS")
     args = ap.parse_args(argv)
     runs_dir = Path(args.runs_dir).resolve()
     if args.action == "run":
         t0 = time.time()
-        do_runs(runs_dir, [s for s in args.only.split(",") if s], args.jobs)
+        if args.sweeps:
+            for name, case, sargs in SWEEPS:
+                cmd = sweep_command(runs_dir, name, case, sargs, args.jobs)
+                print("$ " + " ".join(cmd), flush=True)
+                subprocess.call(cmd)
+        else:
+            do_runs(runs_dir, [s for s in args.only.split(",") if s], args.jobs)
         print(f"done in {time.time() - t0:.0f} s")
     report(runs_dir)
 
