@@ -22,8 +22,10 @@ import hashlib
 import os
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
@@ -69,16 +71,17 @@ def main(args: argparse.Namespace) -> int:
     runner.prepare()
     spec = folder.spec
     pending = [(p, s) for s in spec.seeds for p in spec.pressures_pa]
-    failed = runner.run_all(pending)
-    if spec.find_thresholds:
-        while True:
-            rows = collect_rows(folder.root)
-            from coupling.sweep.collect import per_seed_regimes
-            regimes = per_seed_regimes(rows)
-            more = [(p, s) for s in spec.seeds for p in next_pressures(regimes.get(s, {}), spec.resolution_pa)]
-            if not more:
-                break
-            failed += runner.run_all(more)
+
+    def stop(signum, _frame):          # Ctrl-C / SIGTERM: the runs checkpoint and stop too
+        runner.stop_children()
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    old = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        failed = _run_passes(runner, folder, pending)
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
     rows = collect_rows(folder.root)
     th = write_outputs(folder.root, rows)
     _print_thresholds(th, len(rows), folder.root, wall_s=time.perf_counter() - runner.t0)
@@ -86,6 +89,21 @@ def main(args: argparse.Namespace) -> int:
         print(f"heleshaw sweep: {failed} run(s) failed; see their status.json and log", file=sys.stderr)
         return 3
     return 0
+
+
+def _run_passes(runner, folder, pending) -> int:
+    """The coarse pass, then (--find-thresholds) the bisection passes; the failed runs."""
+    from coupling.sweep.collect import collect_rows, per_seed_regimes
+    spec = folder.spec
+    failed = runner.run_all(pending)
+    if spec.find_thresholds:
+        while True:
+            regimes = per_seed_regimes(collect_rows(folder.root))
+            more = [(p, s) for s in spec.seeds for p in next_pressures(regimes.get(s, {}), spec.resolution_pa)]
+            if not more:
+                break
+            failed += runner.run_all(more)
+    return failed
 
 
 def _plan(args) -> tuple[SweepFolder, dict]:
@@ -143,6 +161,9 @@ class LocalRunner:
         self.done = self.skipped = self.running = 0
         self.total = 0
         self.run_wall: list[float] = []
+        self.children: set[subprocess.Popen] = set()
+        self.lock = threading.Lock()
+        self.stopping = False
 
     def prepare(self) -> None:
         for seed in self.folder.spec.seeds:
@@ -180,14 +201,43 @@ class LocalRunner:
         return failed
 
     def _one(self, p: float, s: int) -> tuple[int, float]:
+        if self.stopping:                  # the sweep was stopped: start nothing more
+            return 130, 0.0
         d = self.folder.run_dir(p, s)
-        if d.exists():                     # an unfinished run: start it again
+        cmd = self.folder.run_command(p, s)
+        if (d / "checkpoint.npz").is_file() and (d / "config.toml").is_file():
+            # an unfinished run with a checkpoint (killed, or stopped with the sweep): continue
+            # it, with the numbers a fresh run would give (coupling/run/checkpoint.py)
+            cmd = [*self.folder.python(), "run", "--resume", str(d)]
+            if self.folder.spec.ranks > 1:
+                cmd = ["mpirun", "-np", str(self.folder.spec.ranks), *cmd]
+        elif d.exists():                   # an unfinished run without one: start it again
             shutil.rmtree(d)
         d.parent.mkdir(parents=True, exist_ok=True)
         t = time.perf_counter()
-        with open(d.parent / f"{d.name}.log", "w") as fh:
-            rc = subprocess.call(self.folder.run_command(p, s), stdout=fh, stderr=subprocess.STDOUT, env=_env())
+        with open(d.parent / f"{d.name}.log", "a") as fh:
+            with self.lock:
+                if self.stopping:
+                    return 130, 0.0
+                proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=_env())
+                self.children.add(proc)
+            try:
+                rc = proc.wait()
+            finally:
+                with self.lock:
+                    self.children.discard(proc)
         return rc, time.perf_counter() - t
+
+    def stop_children(self) -> None:
+        """SIGTERM to the runs under way: each ends its interval, writes a checkpoint and
+        stops (status interrupted); the sweep started again continues them."""
+        with self.lock:
+            self.stopping = True
+            children = list(self.children)
+        for proc in children:
+            proc.send_signal(signal.SIGTERM)
+        for proc in children:
+            proc.wait()
 
     def _progress(self) -> None:
         left = self.total - self.done

@@ -139,3 +139,34 @@ def test_a_sweep_folder_refuses_other_arguments(full_sweep):
                  "--out", str(full_sweep))
     assert proc.returncode == 2 and "other arguments (pressures_pa differ)" in proc.stderr
     assert len(list((full_sweep / "runs").glob("*/summary.json"))) == 3
+
+
+def test_sigterm_stops_the_runs_with_a_checkpoint_and_the_restart_resumes_them(full_sweep, tmp_path):
+    out = tmp_path / "s"
+    cmd = [sys.executable, "-m", "coupling.cli", "sweep", str(TINY), *ARGS, "--jobs", "1", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    second = out / "runs" / "p70_s1"
+    deadline = time.time() + 300
+    while time.time() < deadline and len(list((second / "snapshots").glob("snap_*.npz"))) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=120)
+    assert proc.returncode != 0
+    status = json.loads((second / "status.json").read_text())
+    assert status["status"] == "interrupted" and (second / "checkpoint.npz").is_file()
+    assert not (out / "runs" / "p400_s1").exists()          # nothing started after the stop
+    again = sweep(str(TINY), *ARGS, "--jobs", "1", "--out", str(out))
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert "resuming" in (out / "runs" / "p70_s1.log").read_text()
+    # The interrupted run continued from a checkpoint at an instant where the uninterrupted
+    # one did not restart LIGGGHTS (a periodic checkpoint gives the same digits, test_resume):
+    # the same regimes and integers, the measures within round-off grown over a few ms.
+    got, want = csv_without_wall(out / "sweep.csv"), csv_without_wall(full_sweep / "sweep.csv")
+    head = want[0]
+    assert got[0] == head and len(got) == len(want)
+    for a, b in zip(got[1:], want[1:]):
+        for name, x, y in zip(head, a, b):
+            if name in ("regime", "seed", "n_grains_removed", "end_reason", "status", "run", "overpressure_pa"):
+                assert x == y, name
+            elif x and y:
+                assert float(x) == pytest.approx(float(y), rel=1e-2), name
