@@ -114,12 +114,18 @@ RUNS = [
 ]
 
 #: Full-scale pressure sweeps (heleshaw sweep, the shipped reading: filling stress, unshrunk):
-#: folder under RUNS_DIR, case, arguments. 0.15 s per run (runs end themselves when settled):
-#: a finger that would break through later counts as regime 3 here.
+#: folder under RUNS_DIR, case, arguments. Runs end themselves when settled; a finger that
+#: would break through after the run's duration counts as regime 3 here. ``sweep_full`` (0.15 s)
+#: was stopped after its first run for the session's time; ``sweep_full2`` (80 ms: the regime
+#: of N2/N25/N3 is decided by 60 ms) reuses its packings and kept valve state.
+FULL_SETS = ["--set", "output.vtk=false", "--set", "output.figures=false", "--set", "numerics.overlap_pressure=false"]
 SWEEPS = [
     ("sweep_full", "cases/paper_2p34kPa",
      ["--overpressure-pa", "100,400,1000,1600,2200,2800", "--seeds", "1,2", "--set", "injection.duration_s=0.15",
-      "--set", "output.vtk=false", "--set", "output.figures=false", "--set", "numerics.overlap_pressure=false"]),
+      *FULL_SETS]),
+    ("sweep_full2", "cases/paper_2p34kPa",
+     ["--overpressure-pa", "400,1000,1600,2200,2800", "--seeds", "1,2", "--set", "injection.duration_s=0.08",
+      *FULL_SETS]),
 ]
 
 #: The paper's numbers (section III, V, VI) the report sets beside ours.
