@@ -103,6 +103,11 @@ RUNS = [
         {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.4}),
     Run("N178_noshrink_fill_1p78k", "no shrink (0.806) + filling stress (Fig. 13)", 1780, NOSHRINK,
         {**LONG, **FILL, "numerics.relax_s": 0.05, "injection.duration_s": 0.45}),
+    # the opened rim relaxed to rest before the valve (relax_until = "rest"): no grain lost?
+    Run("N2R_noshrink_fill_rest_2k", "no shrink + filling stress, relaxed to rest (rim settled) before the valve", 2000,
+        NOSHRINK, {**LONG, **FILL, "numerics.relax_s": 0.25, "numerics.relax_until": "rest", "injection.duration_s": 0.08}),
+    Run("N01R_noshrink_fill_rest_100", "the same at 100 Pa (P1: does any grain move?)", 100,
+        NOSHRINK, {**LONG, **FILL, "numerics.relax_s": 0.25, "numerics.relax_until": "rest", "injection.duration_s": 0.08}),
     # convergence of the filling reading, in a 0.15 m cell (17 322 grains; 1 kPa): eq. 7
     # (close_packed_deviation 0.032), filling, relax 50 ms, with kn x 5, h / 2
     Run("M1_mid_fill_kn1", "0.15 m cell, eq. 7 (0.032) + filling, reference", 1000, MID_PACKING, {**MID}, MIDCELL),

@@ -54,7 +54,7 @@ from coupling.pressure import PressureSolver
 from coupling.run.case import Case, contact_time_s
 from coupling.run.filling import FROZEN_TYPE, fill_commands, wall_grains
 from coupling.run.gas import GasBudget, GridFields, OverlappedPressure, SyncPressure
-from coupling.run.observe import RunObserver
+from coupling.run.observe import MOVING_SPEED_M_S, SETTLED_MOVING_FRACTION, RunObserver
 
 REPO = Path(__file__).resolve().parents[2]
 LAYER_SCRIPT = REPO / "liggghts_inputs" / "hele_shaw_layer.in"
@@ -66,6 +66,9 @@ FILL_SETTLED_QUANTILE = 0.99
 FILL_SETTLED_SPEED_M_S = 1e-3
 
 _AUTO = "auto"
+
+#: relax_until = "rest": the open rim counts as settled once no grain has left it for this long [s].
+RIM_QUIET_S = 2e-3
 
 
 @dataclass
@@ -278,24 +281,47 @@ class InjectionRun:
             self._overlaps = grain_overlaps(self.grid, x[:, 0], x[:, 1], r)
 
     def _relax(self) -> dict[str, Any]:
-        """Before the valve opens: relax the residual overlaps of the preparation until the
-        plate friction holds every grain, at most ``relax_s``."""
+        """Before the valve opens: relax the residual overlaps of the preparation (and, with the
+        filling stress, let the opened rim and inlet settle), at most ``relax_s``, until the
+        plate friction holds every grain (``relax_until = "no_sliding"``) or the layer is at
+        rest and the open rim has stopped letting grains go (``"rest"``)."""
+        from mpi4py import MPI
         nm, lmp = self.case.numerics, self.lmp
         relax_steps = int(round(nm.relax_s / nm.dt_s))
         relaxed_steps = 0
+        rest = nm.relax_until == "rest"
+        out, quiet_steps, moving = 0, 0, None
         if relax_steps:
             lmp.external_forces("drag")[:, :] = 0.0
             tc = time.perf_counter()
             chunk = max(1, min(relax_steps, int(round(5e-4 / nm.dt_s))))
-            while relaxed_steps < relax_steps:      # until friction holds every grain
-                lmp.command(f"run {chunk}" + ("" if relaxed_steps == 0 else " pre no post no"))
+            quiet_needed = int(round(RIM_QUIET_S / nm.dt_s))
+            while relaxed_steps < relax_steps:
+                lmp.command(f"run {chunk}" + ("" if relaxed_steps == 0 or self._need_setup else " pre no post no"))
+                self._need_setup = False
                 relaxed_steps += chunk
-                if lmp.fix_scalar("fric") == 0.0:
+                if not rest:
+                    if lmp.fix_scalar("fric") == 0.0:
+                        break
+                    continue
+                gone = self._remove_beyond_rim()
+                if gone:
+                    out += gone
+                    self._need_setup = True
+                quiet_steps = 0 if gone else quiet_steps + chunk
+                v = lmp.v
+                n_fast = int(np.count_nonzero(v[:, 0] ** 2 + v[:, 1] ** 2 > MOVING_SPEED_M_S ** 2))
+                n_fast = self.comm.allreduce(n_fast, op=MPI.SUM)
+                moving = n_fast / max(1, lmp.natoms)
+                if moving <= SETTLED_MOVING_FRACTION and quiet_steps >= quiet_needed:
                     break
             self.timers.dem_s += time.perf_counter() - tc
-            self._need_setup = False
-        return {"relax_time_s": relaxed_steps * nm.dt_s,
+        info = {"relax_time_s": relaxed_steps * nm.dt_s,
                 "relax_grains_still_sliding": int(lmp.fix_scalar("fric")) if relax_steps else None}
+        if rest:
+            self.n_initial -= out
+            info.update(relax_grains_out=out, relax_moving_fraction=moving)
+        return info
 
     def _fill_stress(self) -> dict[str, Any]:
         """The experiment's vertical filling on the run's contacts (coupling/run/filling.py):

@@ -273,3 +273,22 @@ def test_filled_state_is_kept_and_reused_with_the_same_numbers(tmp_path, tiny_pa
         if k not in ("wall_s", "_units"):
             assert np.array_equal(ta[k], tb[k], equal_nan=True), k
     assert c.summary["fill_mean_p_par_pa"] == a.summary["fill_mean_p_par_pa"]
+
+
+def test_relaxing_to_rest_lets_the_open_rim_settle_before_the_valve(tmp_path, tiny_packing):
+    """With the filling stress the opened rim keeps letting grains go for tens of ms. Relaxed
+    for a fixed time (the fix's sliding count, the "no_sliding" criterion, never reaches 0
+    there), grains still leave after the valve opened, at any pressure, and regime 1 cannot
+    be seen; relax_until = "rest" lets them go before t = 0: at 5 Pa (below P1) no grain
+    moves or leaves."""
+    inj = {"overpressure_pa": 5.0, "duration_s": 0.02, "initial_stress": "filling", "fill_s": 0.01,
+           "fill_ramp_s": 0.003}
+    a, _, _ = run_case(tmp_path / "a", tiny_packing, injection=inj,
+                       numerics={"relax_s": 0.02, "overlap_pressure": False})
+    b, _, _ = run_case(tmp_path / "b", tiny_packing, injection=inj,
+                       numerics={"relax_s": 0.1, "relax_until": "rest", "overlap_pressure": False})
+    assert a.summary["n_grains_removed"] > 0 and a.summary["regime"] >= 2      # the artefact
+    s = b.summary
+    assert s["relax_grains_out"] > 0 and s["relax_moving_fraction"] <= 1e-3 and s["relax_time_s"] < 0.1
+    assert s["n_grains_removed"] == 0 and s["regime"] == 1
+    assert s["n_grains_initial"] + s["relax_grains_out"] == a.summary["n_grains_initial"] + a.summary["grains_out_before_valve"]
