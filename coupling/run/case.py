@@ -167,6 +167,12 @@ class NumericsParams:
         contacts of the preparation, relaxes its residual overlaps with this case's contacts
         and no gas until the plate friction holds every grain; the injection (t = 0) starts
         from that state.
+    relax_until : when the relaxation may end before ``relax_s``: "no_sliding" (the plate
+        friction holds every grain: the fix's sliding count is 0) or "rest" (at most 0.1 % of
+        the grains move faster than 1 mm/s and none left the open rim in the last 2 ms; the
+        grains the rim lets go are removed as they cross it). A layer that carries the
+        filling stress never reaches "no_sliding" (grains at the bound flicker), and its open
+        rim keeps letting grains go for tens of ms: "rest" lets that finish before the valve.
     """
 
     kn_N_per_m: float = 1000.0
@@ -181,6 +187,7 @@ class NumericsParams:
     max_overlap_fraction: float = 0.05
     seed: int = 1
     relax_s: float = 0.02
+    relax_until: str = "no_sliding"
     overlap_pressure: bool = True
     smoothing_passes: int = 1
 
@@ -189,6 +196,8 @@ class NumericsParams:
                   "max_overlap_fraction")
         if not (math.isfinite(self.relax_s) and self.relax_s >= 0):
             raise ValueError(f"relax_s must be >= 0 s, got {self.relax_s!r}")
+        if self.relax_until not in ("no_sliding", "rest"):
+            raise ValueError(f"relax_until must be \"no_sliding\" or \"rest\", got {self.relax_until!r}")
         if self.gamman_per_s < 0:
             raise ValueError(f"gamman_per_s must be >= 0, got {self.gamman_per_s!r}")
         if not 1 <= self.min_steps_per_coupling <= self.steps_per_coupling:
