@@ -11,33 +11,47 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import tomllib
 from dataclasses import fields
 from pathlib import Path
 
 from coupling.errors import UserError
+from coupling.io.folders import check_creatable
 from coupling.measure import MeasureParams
 
 
 def _read_toml(path: Path) -> dict:
+    """A TOML file as a dict; malformed, not UTF-8 (a binary file) or unreadable: one UserError."""
     try:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not valid TOML (not UTF-8 text: byte 0x{exc.object[exc.start]:02x} "
+                        f"at offset {exc.start})") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
 def resolve_params(run_dir: Path, params_file: str | None, sets: list[str]) -> MeasureParams:
     values: dict = {}
     cfg = run_dir / "config.toml"
     if cfg.is_file():
-        values |= _read_toml(cfg).get("measure", {}) or {}
+        measure = _read_toml(cfg).get("measure", {}) or {}
+        if not isinstance(measure, dict):
+            raise UserError(f"{cfg}: 'measure' must be a table [measure]")
+        values |= measure
     if params_file:
         p = Path(params_file)
         if not p.is_file():
             raise UserError(f"--params: no such file {p}")
         d = _read_toml(p)
-        values |= d.get("measure", d)
+        measure = d.get("measure", d)
+        if not isinstance(measure, dict):
+            raise UserError(f"--params {p}: 'measure' must be a table [measure]")
+        values |= measure
     known = {f.name for f in fields(MeasureParams)}
     for s in sets:
         name, sep, val = s.partition("=")
@@ -58,6 +72,24 @@ def _run_dir(arg: str) -> Path:
     return d
 
 
+def _note_if_incomplete(run_dir: Path, command: str) -> None:
+    """After the work: if the run's status.json does not say ``complete``, one line on stderr
+    says so (the measures cover the snapshots written so far, not a whole run). Said at the
+    end, so that an error stays the only line of a command that fails."""
+    status_file = run_dir / "status.json"
+    if not status_file.is_file():
+        return                                # not written by heleshaw run (e.g. a demo folder)
+    try:
+        status = json.loads(status_file.read_text())
+    except (OSError, ValueError):
+        status = None
+    state = status.get("status") if isinstance(status, dict) else "unreadable"
+    if state != "complete":
+        why = status.get("reason") if isinstance(status, dict) else None
+        print(f"heleshaw {command}: note: {run_dir} is not a complete run (status {state!r}"
+              f"{': ' + str(why) if why else ''}); the snapshots written so far were used", file=sys.stderr)
+
+
 def _fmt(v) -> str:
     if isinstance(v, float):
         return "nan" if not math.isfinite(v) else f"{v:.6g}"
@@ -69,6 +101,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     run_dir = _run_dir(args.run_dir)
     params = resolve_params(run_dir, args.params, args.set or [])
     out = Path(args.out) if args.out else run_dir / "analysis"
+    check_creatable(out, "--out")              # before the snapshots are read
     rows, summary, _ = analyze_run(run_dir, params, out_dir=out)
     if args.json:
         print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
@@ -78,15 +111,23 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             if k != "params":
                 print(f"{k:18s} {_fmt(v)}")
         print(f"wrote {out / 'measures.csv'} and {out / 'measures.json'}")
+    _note_if_incomplete(run_dir, "analyze")
     return 0
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from coupling.io.run import plot_run
+    view = args.view_radius_m
+    if view is not None and not (math.isfinite(view) and view > 0):
+        # checked before anything is read or drawn: a bad radius used to overwrite the run's
+        # figures with empty panels
+        raise UserError(f"--view-radius-m must be a positive number of metres, got {view!r}")
     run_dir = _run_dir(args.run_dir)
     params = resolve_params(run_dir, args.params, args.set or [])
-    for p in plot_run(run_dir, params, view_radius_m=args.view_radius_m):
+    check_creatable(run_dir / "figures", "figures folder")
+    for p in plot_run(run_dir, params, view_radius_m=view):
         print(p)
+    _note_if_incomplete(run_dir, "plot")
     return 0
 
 

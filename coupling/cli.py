@@ -4,7 +4,9 @@ Each subcommand lives in the module that owns its work; this file only wires the
 A module contributes a subcommand through a function ``add_parser(subparsers)`` that
 registers its parser and sets ``func`` (called with the parsed namespace, returns an exit
 code). Errors a user can fix are raised as ``coupling.errors.UserError`` and printed as one
-line, exit code 2; nothing is printed as a traceback for them.
+line, exit code 2; numerical failures (``coupling.errors.NumericalError``: a rain that does
+not settle, a solver that does not converge) as one line, exit code 3; nothing is printed
+as a traceback for either.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import argparse
 import importlib
 import sys
 
-from coupling.errors import UserError
+from coupling.errors import NumericalError, UserError
 
 # Modules that contribute subcommands, in the order they appear in --help.
 # Keep this list the only place a subcommand is registered.
@@ -38,6 +40,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(exc: BaseException) -> str:
+    """The message on one line (a message quoting a file's or a library's text may hold
+    newlines; the promise is one line per error)."""
+    return " ".join(str(exc).split())
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
@@ -45,8 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except UserError as exc:
-        print(f"heleshaw {args.command}: error: {exc}", file=sys.stderr)
+        print(f"heleshaw {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except NumericalError as exc:
+        print(f"heleshaw {args.command}: error: numerical failure: {_one_line(exc)}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print(f"heleshaw {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -22,6 +22,7 @@ import dataclasses
 import difflib
 import math
 import sys
+import types
 import typing
 from pathlib import Path
 from typing import Any, Mapping, TypeVar
@@ -36,8 +37,19 @@ from coupling.errors import UserError
 T = TypeVar("T")
 
 
+#: The tables a case file may hold (coupling.run.case.TABLES maps each to its dataclass).
+#: Here, in the shared layer, so that ``heleshaw prepare``, which reads only [cell] and
+#: [packing], refuses the same unknown tables as ``heleshaw run``.
+CASE_TABLES = ("cell", "packing", "injection", "gas", "grains", "friction", "numerics", "output",
+               "measure", "solver")
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file; a missing or malformed file is a UserError naming it."""
+    """Parse a TOML file; a missing, unreadable or malformed file is a UserError naming it.
+
+    Not UTF-8 (a binary file, a Latin-1 comment, a picture given as the case) is malformed
+    TOML too, reported with the byte offset where the decoding failed.
+    """
     p = Path(path)
     if p.is_dir():
         p = p / "case.toml"
@@ -48,13 +60,18 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{p}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{p}: not valid TOML: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
+                        f"at offset {exc.start})") from None
+    except OSError as exc:
+        raise UserError(f"{p}: cannot read: {exc.strerror or exc}") from None
 
 
 def _type_ok(value: Any, annot: Any) -> bool:
     origin = typing.get_origin(annot)
     if annot is Any:
         return True
-    if origin is typing.Union:
+    if origin is typing.Union or origin is types.UnionType:      # Optional[X] and X | None
         return any(_type_ok(value, a) for a in typing.get_args(annot))
     if annot is type(None):
         return value is None
@@ -80,6 +97,8 @@ def _type_ok(value: Any, annot: Any) -> bool:
 
 
 def _type_name(annot: Any) -> str:
+    if typing.get_origin(annot) in (typing.Union, types.UnionType):
+        return " or ".join("absent" if a is type(None) else _type_name(a) for a in typing.get_args(annot))
     return getattr(annot, "__name__", str(annot).replace("typing.", ""))
 
 

@@ -63,13 +63,23 @@ enum { TOT_SLIDING = 0, TOT_STUCK, TOT_FRICTION, TOT_BOUND };
 
 /* ---------------------------------------------------------------------- */
 
+/* A keyword's number, strictly: a decimal floating-point literal (digits,
+   sign, point, exponent) that strtod reads to its end and that is finite.
+   strtod alone also takes hexadecimal ("0x10" = 16), "inf", "nan" and
+   "infinity", none of which a user means as a friction coefficient or a
+   gap; LAMMPS's own Force::numeric() checks the same character set, but
+   stops with a message that does not name the fix or the keyword. */
 static double parse_number(Error *error, Fix *fix, const char *key, const char *value)
 {
+  int decimal = value[0] != '\0';
+  for (const char *c = value; *c; c++)
+    if (!((*c >= '0' && *c <= '9') || *c == '+' || *c == '-' || *c == '.' || *c == 'e' || *c == 'E'))
+      decimal = 0;
   char *end = NULL;
-  double d = strtod(value, &end);
-  if (end == value || *end != '\0' || !(d == d) || fabs(d) > 1e300) {
+  double d = decimal ? strtod(value, &end) : 0.0;
+  if (!decimal || end == value || *end != '\0' || !(d == d) || fabs(d) > 1e300) {
     char msg[256];
-    snprintf(msg, sizeof(msg), "value of '%s' must be a number, got '%s'", key, value);
+    snprintf(msg, sizeof(msg), "value of '%s' must be a number (decimal), got '%s'", key, value);
     error->fix_error(FLERR, fix, msg);
   }
   return d;
@@ -85,16 +95,26 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   if (domain->dimension != 2)
     error->fix_error(FLERR, this, "requires dimension 2 (plates normal to z)");
 
+  // A keyword given twice is an error, not "the last one wins": in a generated
+  // command line a repeated keyword is a bug that would silently change the physics.
+  static const char *keywords[] = {"gamma", "lambda", "gap", "gravity", "stress", "every", "volume"};
+  const int nkeywords = (int) (sizeof(keywords) / sizeof(keywords[0]));
+  int seen[sizeof(keywords) / sizeof(keywords[0])] = {0};
   int iarg = 3;
   while (iarg < narg) {
     const char *key = arg[iarg];
-    if (strcmp(key, "gamma") && strcmp(key, "lambda") && strcmp(key, "gap") &&
-        strcmp(key, "gravity") && strcmp(key, "stress") && strcmp(key, "every") &&
-        strcmp(key, "volume")) {
+    int ikey = 0;
+    while (ikey < nkeywords && strcmp(key, keywords[ikey]) != 0) ikey++;
+    if (ikey == nkeywords) {
       snprintf(msg, sizeof(msg),
                "unknown keyword '%s' (expected gamma, lambda, gap, gravity, stress, every or volume)", key);
       error->fix_error(FLERR, this, msg);
     }
+    if (seen[ikey]) {
+      snprintf(msg, sizeof(msg), "keyword '%s' given twice", key);
+      error->fix_error(FLERR, this, msg);
+    }
+    seen[ikey] = 1;
     if (iarg + 1 >= narg) {
       snprintf(msg, sizeof(msg), "keyword '%s' needs a value", key);
       error->fix_error(FLERR, this, msg);

@@ -13,6 +13,18 @@
    fix_map; inserting a creator there is what the FixStyle() macro does at
    compile time in a LIGGGHTS source tree. No LIGGGHTS rebuild is needed.
 
+   The same trick reaches the granular style tables (LIGGGHTS::Utils::
+   AbstractFactory::styleTable and variantSelectorTable, private): LIGGGHTS 3.8
+   fills these process-wide tables in the constructor of every LAMMPS instance
+   (LAMMPS::LAMMPS: regGranStyles = new RegisterGranularStyles), not once per
+   process, so from the second instance of a process on each of the ~120
+   entries is a "duplicate" and AbstractFactory::addStyle prints a WARNING on
+   std::cerr for it (a prepare then a run, the filling then the injection: about
+   240 lines). heleshaw_granular_styles_before_open() puts the tables back to
+   what they held before the first instance, so that every constructor
+   registers into the state the first one found; the binding calls it before
+   each lammps_open.
+
    Everything here is extern "C" so that Python's ctypes can call it; the
    binding declares every signature once (coupling/engine/liggghts.py).
 ------------------------------------------------------------------------- */
@@ -29,6 +41,21 @@
 #include "fix.h"
 #include "fix_external.h"
 #include "atom.h"
+// contact_model_constants.h (included by the factories' utils.h) lists the contact
+// models from style_*.h files that a LIGGGHTS build tree generates and the installed
+// headers lack; utils.h uses only the four *_OFF constants of it, defined here with
+// its values (internal linkage, as there).
+#define CONTACT_MODEL_CONSTANTS_H_
+namespace LIGGGHTS {
+namespace ContactModels {
+static const int NORMAL_OFF = 9;
+static const int TANGENTIAL_OFF = 0;
+static const int COHESION_OFF = 0;
+static const int ROLLING_OFF = 0;
+}
+}
+#include "granular_pair_style.h"
+#include "granular_wall.h"
 #include "fix_plate_friction.h"
 
 using namespace LAMMPS_NS;
@@ -50,6 +77,74 @@ struct MemberAccess {
 };
 
 template struct MemberAccess<ModifyFixMapTag, &Modify::fix_map>;
+
+// --- access to the private granular style tables of LIGGGHTS's factories ---
+// The member types are spelled out as in utils.h (AbstractFactory's typedefs are
+// private too); a mismatch would not compile.
+template <typename Interface>
+struct GranularTables {
+  typedef LIGGGHTS::Utils::AbstractFactory<Interface> Factory;
+  typedef Interface *(*Creator)(LAMMPS *, typename Interface::ParentType *, int64_t);
+  typedef int64_t (*Selector)(int &, char **&, Custom_contact_models);
+  typedef std::map<std::pair<std::string, int>, Creator> StyleTable;
+  typedef std::map<std::string, Selector> SelectorTable;
+};
+
+typedef LIGGGHTS::PairStyles::IGranularPairStyle PairInterface;
+typedef LIGGGHTS::Walls::IGranularWall WallInterface;
+typedef GranularTables<PairInterface> PairTables;
+typedef GranularTables<WallInterface> WallTables;
+
+struct PairStylesTag {
+  typedef PairTables::StyleTable PairTables::Factory::*type;
+  friend type get_member(PairStylesTag);
+};
+struct PairSelectorsTag {
+  typedef PairTables::SelectorTable PairTables::Factory::*type;
+  friend type get_member(PairSelectorsTag);
+};
+struct WallStylesTag {
+  typedef WallTables::StyleTable WallTables::Factory::*type;
+  friend type get_member(WallStylesTag);
+};
+struct WallSelectorsTag {
+  typedef WallTables::SelectorTable WallTables::Factory::*type;
+  friend type get_member(WallSelectorsTag);
+};
+
+template struct MemberAccess<PairStylesTag, &PairTables::Factory::styleTable>;
+template struct MemberAccess<PairSelectorsTag, &PairTables::Factory::variantSelectorTable>;
+template struct MemberAccess<WallStylesTag, &WallTables::Factory::styleTable>;
+template struct MemberAccess<WallSelectorsTag, &WallTables::Factory::variantSelectorTable>;
+
+// The tables of one factory as they were before the first LAMMPS instance.
+template <typename Tables, typename StylesTag, typename SelectorsTag>
+struct TablesBaseline {
+  int recorded;
+  typename Tables::StyleTable styles;
+  typename Tables::SelectorTable selectors;
+  TablesBaseline() : recorded(0) {}
+
+  // record on the first call, restore on every call; returns the entries removed
+  int restore(typename Tables::Factory &factory)
+  {
+    typename Tables::StyleTable &st = factory.*get_member(StylesTag());
+    typename Tables::SelectorTable &sel = factory.*get_member(SelectorsTag());
+    if (!recorded) {
+      styles = st;
+      selectors = sel;
+      recorded = 1;
+      return 0;
+    }
+    int removed = (int) (st.size() - styles.size() + sel.size() - selectors.size());
+    st = styles;
+    sel = selectors;
+    return removed;
+  }
+};
+
+TablesBaseline<PairTables, PairStylesTag, PairSelectorsTag> g_pair_tables;
+TablesBaseline<WallTables, WallStylesTag, WallSelectorsTag> g_wall_tables;
 
 template <typename T>
 Fix *create_fix(LAMMPS *lmp, int narg, char **arg) { return new T(lmp, narg, arg); }
@@ -102,6 +197,17 @@ int heleshaw_register_fixes(void *handle)
   FixMap *map = lmp->modify->*get_member(ModifyFixMapTag());
   (*map)["plate_friction"] = &create_fix<FixPlateFriction>;
   return 1;
+}
+
+/* Call before every lammps_open(): puts the process-wide granular pair and wall
+   style tables back to their state before the first LAMMPS instance (recorded
+   at the first call), so that the constructor of the new instance registers
+   the granular styles into them without a collision (see the top of this file).
+   Returns the number of entries removed (those an earlier instance registered). */
+int heleshaw_granular_styles_before_open(void)
+{
+  return g_pair_tables.restore(LIGGGHTS::PairStyles::Factory::instance()) +
+         g_wall_tables.restore(LIGGGHTS::Walls::Factory::instance());
 }
 
 /* 1 if a fix style of that name is known to this instance. */

@@ -207,8 +207,13 @@ def load_plugin(comm=None):
         "heleshaw_screen_errors_only": (ctypes.c_int, [ctypes.c_void_p]),
         "heleshaw_screen_release": (None, [ctypes.c_void_p]),
         "heleshaw_plugin_version": (ctypes.c_char_p, []),
+        "heleshaw_granular_styles_before_open": (ctypes.c_int, []),
     }
-    _declare(lib, sig)
+    try:
+        _declare(lib, sig)
+    except AttributeError as exc:        # a plugin built from older sources (HELESHAW_PLUGIN_LIBRARY)
+        raise EngineNotFound(f"fix plugin {path} is older than this binding ({exc}); rebuild it: "
+                             f"make -C fix_plate_friction") from None
     _lib_cache["plugin"] = lib
     return lib
 
@@ -270,6 +275,12 @@ class Liggghts:
         handle = ctypes.c_void_p()
         comm_t = _mpi_comm_ctype()
         comm_handle = comm_t(MPI._handleof(self.comm))
+        # LIGGGHTS registers its granular styles in the constructor of every instance, into
+        # tables shared by the process: from the second instance on (a prepare then a run,
+        # the filling then the injection) each of the ~240 entries would collide and print a
+        # "Style collision detected" WARNING. The plugin puts the tables back to their state
+        # before the first instance, so that each constructor registers them once.
+        self._plugin.heleshaw_granular_styles_before_open()
         self._lib.lammps_open(len(argv), cargs, comm_handle, ctypes.byref(handle))
         if not handle.value:
             raise EngineNotFound("lammps_open returned no instance")

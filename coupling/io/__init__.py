@@ -8,6 +8,8 @@ Public API
 - ``write_vtk(run_dir, snapshot)`` -> grains/fields .vtu and the .pvd series.
 - ``TimeseriesWriter(path, columns, units)``, ``read_timeseries(path)``.
 - ``write_json_atomic(path, obj)``.
+- ``coupling.io.folders.check_creatable(path, flag)``: an ``--out`` refused before any work
+  if it cannot be made (a file, /proc, read-only), in one line.
 - ``write_figures(run_dir, snaps, mfields, rows, summary)``; ``analyze_run``, ``plot_run``
   (recompute from a run folder).
 """

@@ -36,6 +36,8 @@ from __future__ import annotations
 import math
 import os
 import re
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
@@ -127,20 +129,48 @@ def _validate(index: int, arrays: dict[str, Any]) -> dict[str, np.ndarray]:
             out[k] = out[k].reshape(())
             if not math.isfinite(float(out[k])):
                 raise UserError(f"write_snapshot: {k} is not finite ({float(out[k])})")
-    n = out["x_m"].size
-    for k in GRAIN_KEYS + OPTIONAL_GRAIN:
-        if k in out and out[k].shape != (n,):
-            raise UserError(f"write_snapshot: {k} has shape {out[k].shape}, expected ({n},) like x_m")
-    try:
-        grid = CellGrid(r_in_m=float(out["r_in_m"]), r_out_m=float(out["r_out_m"]), h_m=float(out["h_m"]),
-                        margin_m=float(out.get("grid_margin_m", 0.0)))
-    except ValueError as exc:
-        raise UserError(f"write_snapshot: {exc}") from None
-    for k in FIELD_KEYS + OPTIONAL_FIELD:
-        if k in out and out[k].shape != grid.shape:
-            raise UserError(f"write_snapshot: {k} has shape {out[k].shape}; the grid "
-                            f"CellGrid(r_in_m, r_out_m, h_m) has {grid.shape}")
+    _check_shapes(out, "write_snapshot")
     return out
+
+
+def _check_shapes(arrays: dict[str, np.ndarray], where: str) -> None:
+    """Per-grain arrays of one length, fields of the shape of the grid the scalars describe
+    (a field of another shape passes every measure and breaks the figures much later)."""
+    n = arrays["x_m"].size
+    for k in GRAIN_KEYS + OPTIONAL_GRAIN:
+        if k in arrays and arrays[k].shape != (n,):
+            raise UserError(f"{where}: {k} has shape {arrays[k].shape}, expected ({n},) like x_m")
+    try:
+        grid = CellGrid(r_in_m=float(arrays["r_in_m"]), r_out_m=float(arrays["r_out_m"]), h_m=float(arrays["h_m"]),
+                        margin_m=float(arrays.get("grid_margin_m", 0.0)))
+    except ValueError as exc:
+        raise UserError(f"{where}: {exc}") from None
+    for k in FIELD_KEYS + OPTIONAL_FIELD:
+        if k in arrays and arrays[k].shape != grid.shape:
+            raise UserError(f"{where}: {k} has shape {arrays[k].shape}; the grid "
+                            f"CellGrid(r_in_m, r_out_m, h_m) has {grid.shape}")
+
+
+def _check_read(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """What a snapshot read back must be before anything measures it: numbers, scalars where
+    scalars belong, consistent shapes, finite grains (a NaN position would give NaN measures
+    or a figure without grains, with no word on why)."""
+    for k, a in arrays.items():
+        if k in ALLOWED and not (np.issubdtype(a.dtype, np.number) or a.dtype == np.bool_):
+            raise UserError(f"{path}: {k} is not numeric (dtype {a.dtype})")
+    for k in SCALAR_KEYS + OPTIONAL_SCALAR:
+        if k in arrays:
+            if arrays[k].size != 1:
+                raise UserError(f"{path}: {k} must be a scalar, got shape {arrays[k].shape}")
+            if not math.isfinite(float(arrays[k].reshape(()))):
+                raise UserError(f"{path}: {k} is not finite ({float(arrays[k].reshape(()))})")
+            arrays[k] = arrays[k].reshape(())
+    _check_shapes(arrays, str(path))
+    for k in ("x_m", "y_m", "r_m"):
+        bad = ~np.isfinite(arrays[k])
+        if bad.any():
+            raise UserError(f"{path}: {k} has {int(bad.sum())} non-finite value(s) (NaN/inf), "
+                            f"first at grain {int(np.argmax(bad))}")
 
 
 def write_snapshot(run_dir: str | os.PathLike, index: int, **arrays: Any) -> Path:
@@ -162,13 +192,24 @@ def read_snapshot(path: str | os.PathLike) -> Snapshot:
     if not m:
         raise UserError(f"{path}: not a snapshot file name (snap_NNNNNN.npz)")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise UserError(f"{path}: unreadable snapshot ({exc})") from None
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+        if not head:
+            raise ValueError("empty file")
+        if head[:2] != b"PK":                # every zip archive, so every .npz, starts so
+            raise ValueError("not an .npz archive")
+        z = np.load(path, allow_pickle=False)
+        with z:
+            arrays = {k: z[k] for k in z.files}    # members are decompressed here: errors too
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        # empty (EOFError), truncated or not a zip (BadZipFile), a corrupt member (zlib.error,
+        # BadZipFile on the CRC), an object array (ValueError)
+        why = str(exc) or type(exc).__name__
+        raise UserError(f"{path}: unreadable snapshot ({why})") from None
     missing = [k for k in REQUIRED if k not in arrays]
     if missing:
         raise UserError(f"{path}: snapshot lacks {', '.join(missing)}")
+    _check_read(path, arrays)
     return Snapshot(index=int(m.group(1)), arrays=arrays)
 
 

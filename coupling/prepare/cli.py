@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from coupling.errors import UserError
+from coupling.io.folders import check_creatable
 from coupling.prepare.driver import prepare_packing
 from coupling.prepare.params import load_case
 from coupling.prepare.runner import REPO_ROOT
@@ -14,7 +15,7 @@ from coupling.prepare.runner import REPO_ROOT
 def case_file(case: str) -> Path:
     """CASE is a case name (cases/<name>/case.toml), a case folder or a case file."""
     p = Path(case)
-    if p.suffix == ".toml" and p.is_file():
+    if p.is_file():                 # any file: one that is not TOML is refused by the reader
         return p
     if p.is_dir() and (p / "case.toml").is_file():
         return p / "case.toml"
@@ -28,6 +29,11 @@ def run(args: argparse.Namespace) -> int:
     path = case_file(args.case)
     cell, packing = load_case(path)
     out = Path(args.out) if args.out else path.parent / "packing"
+    # an impossible --out (under a file, in /proc, read-only) is refused before the rain; the
+    # packing is written beside it first (a temporary sibling renamed into place)
+    check_creatable(out, "--out")
+    if out.is_dir():
+        check_creatable(out.parent, "--out")
     result = prepare_packing(cell, packing, out, nprocs=args.np, engine=args.engine, force=args.force)
     s = result.summary
     print(f"{result.folder}: {s['n_grains']} grains, packing_fraction_2d {s['packing_fraction_2d']:.4f}, "

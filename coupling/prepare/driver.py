@@ -230,8 +230,16 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
         raise UserError(f"{folder} exists and is not a packing folder (no {output.SUMMARY_FILE}); "
                         f"refusing to replace it, choose another --out")
     sizes = grain_sizes(cell, packing)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-", dir=folder.parent))
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-", dir=folder.parent))
+    except OSError as exc:
+        raise UserError(f"cannot create the packing folder {folder}: {exc.strerror or exc}") from None
+    # mkdtemp makes its folder private (0700) and the rename keeps that: give the packing
+    # the mode of any folder the user makes, so that others (a cluster's group) can read it
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)
     try:
         t0 = time.perf_counter()
         work = tmp / "work"

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
-from coupling.config import from_table, read_toml, require_positive
+from coupling.config import CASE_TABLES, from_table, read_toml, require_positive
 from coupling.errors import UserError
 
 #: Density of the glass beads [kg/m^3] (common conventions).
@@ -182,12 +182,17 @@ def grain_sizes(cell: CellParams, packing: PackingParams) -> GrainSizes:
 def load_case(path: str | Path) -> tuple[CellParams, PackingParams]:
     """Read ``[cell]`` and ``[packing]`` of a case file (or case folder), strictly.
 
-    Other tables are left to their owners (not read, not refused).
+    The other tables are left to their owners (not read), but a table no stage knows is
+    refused here as well: a misspelt ``[pakcing]`` would otherwise make the packing with
+    every default, without a word.
     """
     p = Path(path)
     if p.is_dir():
         p = p / "case.toml"
     data: Mapping[str, Any] = read_toml(p)
+    for name in data:
+        if name not in CASE_TABLES:
+            raise UserError(f"{p}: unknown table [{name}] (valid: {', '.join(CASE_TABLES)})")
     for name in ("cell", "packing"):
         if name in data and not isinstance(data[name], dict):
             raise UserError(f"{p}: [{name}] must be a table")

@@ -157,10 +157,14 @@ def rain(cell: CellParams, packing: PackingParams, sizes: GrainSizes, workdir: P
     wall = time.perf_counter() - t0
     res = result_line(log, "RAIN_RESULT")
     if res.get("settled") != "1":
+        try:
+            ke = f"{float(res.get('ke_mean')):.3g}"
+        except (TypeError, ValueError):
+            ke = str(res.get("ke_mean"))
         raise NumericalError(
             f"the pile did not come to rest within max_settle_time_s={packing.max_settle_time_s} s: "
-            f"mean kinetic energy per grain {res.get('ke_mean')} J > {num.ke_mean_max_j:.3g} J "
-            f"after {res.get('step')} steps (log: {log})")
+            f"mean kinetic energy per grain {ke} J > {num.ke_mean_max_j:.3g} J "
+            f"after {res.get('step')} steps (log: {log}); raise [packing] max_settle_time_s")
     dump = read_dump(workdir / "pile.dump")
     if dump["x"].size != num.n_grains:
         raise NumericalError(f"{num.n_grains - dump['x'].size} grains were lost during the rain")

@@ -20,11 +20,12 @@ Unknown tables and keys are refused, as are missing required keys and wrong type
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from coupling.config import dump_toml, from_table, read_toml, require_positive, to_table
+from coupling.config import CASE_TABLES, dump_toml, from_table, read_toml, require_positive, to_table
 from coupling.errors import UserError
 from coupling.measure import MeasureParams
 from coupling.prepare.params import CellParams, PackingParams
@@ -240,6 +241,13 @@ TABLES: dict[str, type] = {
     "output": OutputParams, "measure": MeasureParams, "solver": SolverParams,
 }
 REQUIRED_TABLES = ("cell", "injection")
+if tuple(TABLES) != CASE_TABLES:    # heleshaw prepare refuses unknown tables from that list
+    raise ImportError(f"coupling.config.CASE_TABLES {CASE_TABLES} must list the tables of "
+                      f"coupling.run.case.TABLES {tuple(TABLES)}")
+
+#: Memory of a run per pressure-grid cell [bytes] (measured: 1.1 kB per cell for a
+#: 632 x 632 grid, the solver's matrices and AMG hierarchy, the exchange and measure fields).
+BYTES_PER_GRID_CELL = 1000
 
 
 @dataclass(frozen=True)
@@ -314,6 +322,35 @@ def contact_time_s(r_min_m: float, density_2d: float, kn_N_per_m: float) -> floa
     return math.pi * math.sqrt(0.5 * m / kn_N_per_m)
 
 
+def physical_memory_bytes() -> int | None:
+    """Physical memory of this machine [bytes], None where the system does not say."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _check_grid_fits(case: Case, file: Path, d_max_m: float) -> None:
+    """A grid too fine for the memory fails minutes later in an allocation (or takes the
+    machine down); the grid's size is known from the case alone, so refuse it here."""
+    nm, cell = case.numerics, case.cell
+    memory = physical_memory_bytes()
+    if memory is None:
+        return
+    margin = 0.5 * d_max_m + nm.smoothing_passes * nm.cell_size_m      # as InjectionRun's grid
+    n = 2 * int(math.ceil((cell.r_out_m + margin) / nm.cell_size_m + 1.0))
+    need = float(n) * n * BYTES_PER_GRID_CELL
+    if need > memory:
+        # the n above is at most n_max for (r_out + d_max/2) / h + passes + 1 <= n_max / 2; rounded up
+        half_max = math.floor(math.sqrt(memory / BYTES_PER_GRID_CELL) / 2.0)
+        h_min = (cell.r_out_m + 0.5 * d_max_m) / max(half_max - 1.0 - nm.smoothing_passes, 1.0)
+        scale = 10.0 ** (math.floor(math.log10(h_min)) - 1)
+        h_min = math.ceil(h_min / scale) * scale
+        raise UserError(f"{file} [numerics]: cell_size_m={nm.cell_size_m:g} m makes a pressure grid of "
+                        f"{n} x {n} cells, about {need / 2**30:.3g} GiB of memory, more than the "
+                        f"{memory / 2**30:.3g} GiB of this machine; use cell_size_m >= {h_min:.2g}")
+
+
 def _check_consistency(case: Case, file: Path) -> None:
     """Checks across tables, before anything runs."""
     nm = case.numerics
@@ -324,11 +361,19 @@ def _check_consistency(case: Case, file: Path) -> None:
     d_mean = case.packing.d_mean_m if getattr(case.packing, "d_mean_m", None) else case.cell.gap_m
     ratio = getattr(case.packing, "d_ratio", 2.0)
     d_min = 2.0 * d_mean / (1.0 + ratio)
+    _check_grid_fits(case, file, ratio * d_min)
     t_contact = contact_time_s(0.5 * d_min, case.grains.liggghts_density(case.cell.gap_m), nm.kn_N_per_m)
     if nm.dt_s > t_contact / 10.0:
         raise UserError(f"{file} [numerics]: dt_s={nm.dt_s:g} s does not resolve the contact time "
                         f"{t_contact:.3g} s of the smallest grains (kn_N_per_m={nm.kn_N_per_m:g}); "
                         f"use dt_s <= {t_contact / 10:.3g}")
+    # the explicit dashpot (hooke/stiffness: relative normal velocity damped at the rate
+    # gamman) reverses that velocity within one step for gamman dt > 1 and diverges for > 2;
+    # the grains then fly apart, which is later reported as lost grains or a pressure failure
+    if nm.gamman_per_s * nm.dt_s > 1.0:
+        raise UserError(f"{file} [numerics]: gamman_per_s={nm.gamman_per_s:g} 1/s is too strong a damping for "
+                        f"dt_s={nm.dt_s:g} s (gamman_per_s * dt_s = {nm.gamman_per_s * nm.dt_s:.3g} > 1: the "
+                        f"explicit dashpot overshoots); use gamman_per_s <= {1.0 / nm.dt_s:.3g}")
     if case.output.snapshot_every_s < nm.dt_s * nm.min_steps_per_coupling:
         raise UserError(f"{file} [output]: snapshot_every_s={case.output.snapshot_every_s} is shorter "
                         f"than the shortest coupling interval ({nm.dt_s * nm.min_steps_per_coupling:g} s)")

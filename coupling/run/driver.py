@@ -11,6 +11,8 @@ the folder is readable (all written atomically or line by line).
 
 from __future__ import annotations
 
+import os
+import socket
 import time
 from pathlib import Path
 
@@ -23,10 +25,17 @@ __all__ = ["run_injection", "write_status", "default_run_dir", "InjectionRun", "
 
 
 def write_status(run_dir: Path, status: str, **extra) -> None:
-    write_json_atomic(run_dir / "status.json", {"status": status, **extra})
+    """status.json: the status, what ``extra`` says, and the process id and host name of the
+    process writing it (rank 0), so that an ``incomplete`` run can be told apart as live
+    (that process still runs on that host) or dead (killed: resume it)."""
+    write_json_atomic(run_dir / "status.json", {"status": status, **extra, "pid": os.getpid(),
+                                                "host": socket.gethostname()})
 
 
 def default_run_dir(case: Case) -> Path:
+    """``cases/<name>/runs/<date>-<time>``: a name, not a claim. Two runs started in the
+    same second get the same one; ``heleshaw run`` takes the first of it, -2, -3, ... that
+    it can create itself (coupling.run.cli.claim_run_dir), so they never share a folder."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return case.folder / "runs" / stamp
 

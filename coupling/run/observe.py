@@ -146,7 +146,7 @@ class RunObserver:
         cell, nm = case.cell, case.numerics
         overlap = max_overlap_fraction(grains["x_m"], grains["y_m"], grains["r_m"])
         if overlap > nm.max_overlap_fraction:
-            raise NumericalError(f"contact overlap {overlap:.3f} of a diameter at t = {t_s:.5f} s exceeds "
+            raise NumericalError(f"contact overlap {overlap:.3g} of a diameter at t = {t_s:.5f} s exceeds "
                                  f"max_overlap_fraction = {nm.max_overlap_fraction} (kn_N_per_m = {nm.kn_N_per_m:g} too soft?)")
         if fields is None:   # uncoupled reference run: fields from the grains, no gas
             from coupling.exchange import deposit

@@ -61,11 +61,10 @@ def resume_main(args) -> int:
         print(f"heleshaw run: resuming {run_dir} from t = {t_ck:g} s", file=sys.stderr)
     try:
         result = run.run()
-    except NumericalError as exc:
+    except NumericalError as exc:           # reported by coupling.cli: one line, exit 3
         if rank == 0:
             write_status(run_dir, "failed", reason=str(exc))
-        print(f"heleshaw run: numerical failure: {exc}", file=sys.stderr)
-        return 3
+        raise
     except KeyboardInterrupt:
         if rank == 0:
             write_status(run_dir, "interrupted", reason="checkpoint written: heleshaw run --resume to continue")

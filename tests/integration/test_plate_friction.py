@@ -136,6 +136,12 @@ def test_janssen_screening_along_a_loaded_chain(tmp_path, every, volume):
     ("gamma 0.25 lambda 1 gap", "keyword 'gap' needs a value"),
     ("gamma 0.25 lambda 1 gap 0.001 every 0", "'every' must be an integer >= 1"),
     ("gamma 0.25 lambda 1 gap 0.001 volume cube", "'volume' must be column or sphere"),
+    # issue 12, item 7: strict numbers (strtod alone reads 0x10 as 16) and no repeated keyword
+    ("gamma 0x10 lambda 1 gap 0.001", "value of 'gamma' must be a number (decimal), got '0x10'"),
+    ("gamma 0.25 lambda inf gap 0.001", "value of 'lambda' must be a number (decimal), got 'inf'"),
+    ("gamma 0.25 lambda 1 gap 1e-3x", "value of 'gap' must be a number (decimal), got '1e-3x'"),
+    ("gamma 0.25 lambda 1 gap 0.001 every 0x10", "'every' must be an integer >= 1, got '0x10'"),
+    ("gamma 0.25 lambda 1 gap 0.001 gamma 0.5", "keyword 'gamma' given twice"),
 ])
 def test_bad_arguments_give_a_liggghts_error_naming_them(tmp_path, args, message):
     script = tmp_path / "bad.in"

@@ -89,3 +89,57 @@ def test_interval_steps_bound_the_travel_of_the_fastest_grain():
         if n > nm.min_steps_per_coupling:
             assert v * n * nm.dt_s <= nm.max_travel_per_coupling * h * (1 + 1e-12)
     assert interval_steps(nm, h, 1e3) == nm.min_steps_per_coupling
+
+
+# --- issue 12: the checks behind the one-line errors (command lines: tests/integration/test_bad_input.py)
+
+TINY = REPO / "tests" / "integration" / "cases" / "tiny" / "case.toml"
+
+
+def test_an_optional_string_refuses_a_number():
+    from coupling.config import from_table
+    from coupling.run.case import InjectionParams
+    with pytest.raises(UserError, match=r"\[injection\]: key 'packing_dir' must be str or absent, got 5"):
+        from_table(InjectionParams, {"overpressure_pa": 10.0, "packing_dir": 5}, "case.toml [injection]")
+    assert from_table(InjectionParams, {"overpressure_pa": 10.0, "packing_dir": "p"}, "x").packing_dir == "p"
+
+
+@pytest.mark.parametrize("blob", [bytes(range(256)), b"[cell]\n# caf\xe9\n", b"\x89PNG\r\n\x1a\n\0\0"],
+                         ids=["binary", "latin-1", "png"])
+def test_a_file_that_is_not_utf8_is_not_valid_toml(tmp_path, blob):
+    from coupling.config import read_toml
+    p = tmp_path / "case.toml"
+    p.write_bytes(blob)
+    with pytest.raises(UserError, match="not valid TOML: not UTF-8 text"):
+        read_toml(p)
+
+
+def test_prepare_refuses_the_unknown_tables_run_refuses():
+    from coupling.config import CASE_TABLES
+    from coupling.run.case import TABLES
+    assert tuple(TABLES) == CASE_TABLES
+
+
+def test_prepare_refuses_an_unknown_table(tmp_path):
+    from coupling.prepare.params import load_case as load_prepare_case
+    p = tmp_path / "case.toml"
+    p.write_text(TINY.read_text() + "\n[pakcing]\nseed = 2\n")
+    with pytest.raises(UserError, match=r"unknown table \[pakcing\]"):
+        load_prepare_case(p)
+    p.write_text(TINY.read_text() + "\n[solver]\n")             # a table of another stage: fine
+    load_prepare_case(p)
+
+
+def test_a_grid_beyond_the_memory_is_refused_with_a_size_that_fits(monkeypatch):
+    from coupling.run import case as case_module
+    monkeypatch.setattr(case_module, "physical_memory_bytes", lambda: 4 * 2**30)
+    with pytest.raises(UserError, match=r"cell_size_m=2e-06 m makes a pressure grid of \d+ x \d+ cells") as info:
+        load_case(TINY, {"numerics": {"cell_size_m": 2e-6}})
+    suggested = float(str(info.value).rsplit(">= ", 1)[1])
+    load_case(TINY, {"numerics": {"cell_size_m": suggested}})          # the advice holds
+
+
+def test_a_damping_the_time_step_cannot_follow_is_refused():
+    with pytest.raises(UserError, match=r"gamman_per_s \* dt_s = 4 > 1"):
+        load_case(TINY, {"numerics": {"gamman_per_s": 1e6}})
+    load_case(TINY, {"numerics": {"gamman_per_s": 2e5}})

@@ -146,3 +146,50 @@ def test_plot_cli_writes_figures(demo_run):
     for n in names:
         img = mpimg.imread(demo_run / "figures" / n)
         assert img.shape[0] > 300 and img.std() > 0.05, n     # not blank
+
+
+# --- issue 12: output folders and snapshots read back (command lines: tests/integration/test_bad_input.py)
+
+def test_check_creatable_leaves_nothing_behind(tmp_path):
+    from coupling.io.folders import check_creatable, make_folder
+    check_creatable(tmp_path / "a" / "b" / "c")
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(UserError, match="f is a file, not a folder"):
+        check_creatable(tmp_path / "f" / "sub")
+    with pytest.raises(UserError, match="exists and is not a folder"):
+        check_creatable(tmp_path / "f")
+    with pytest.raises(UserError, match="cannot create this folder"):
+        check_creatable("/proc/heleshaw-test")
+    check_creatable(tmp_path)                               # an existing folder: a probe file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]
+    with pytest.raises(UserError, match="exists and is not a folder"):
+        make_folder(tmp_path / "f")
+
+
+def _raw_write(path, **arrays):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as f:
+        np.savez_compressed(f, **{k: np.asarray(v) for k, v in arrays.items()})
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda a: a.update(pressure_pa=a["pressure_pa"][:-1]), "pressure_pa has shape"),
+    (lambda a: a.update(vx_m_s=np.zeros(3)), "vx_m_s has shape (3,), expected (5,)"),
+    (lambda a: a["y_m"].__setitem__(2, np.inf), "y_m has 1 non-finite value(s) (NaN/inf), first at grain 2"),
+    (lambda a: a.update(h_m=np.array([2e-3, 2e-3])), "h_m must be a scalar"),
+    (lambda a: a.update(t_s=np.nan), "t_s is not finite"),
+    (lambda a: a.update(r_m=np.array(["a"] * 5)), "r_m is not numeric"),
+    (lambda a: a.clear(), "empty file"),
+], ids=["field shape", "grain shape", "inf position", "scalar shape", "nan time", "text radii", "empty"])
+def test_a_snapshot_read_back_is_checked(tmp_path, change, message):
+    path = write_snapshot(tmp_path, 0, **small_snapshot())
+    read_snapshot(path)
+    arrays = small_snapshot()
+    change(arrays)
+    if arrays:
+        _raw_write(path, **arrays)
+    else:
+        path.write_bytes(b"")
+    with pytest.raises(UserError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        read_snapshot(path)
