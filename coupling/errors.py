@@ -15,3 +15,11 @@ class NumericalError(RuntimeError):
     Raised by kernels with a message that names the quantity and its value; drivers report
     it and mark the run as failed, keeping everything already written.
     """
+
+
+class InvalidInputError(UserError, ValueError):
+    """Bad argument to a kernel (pressure, exchange) or a parameter set.
+
+    Both a ``UserError`` (drivers print it as one line) and a ``ValueError`` (the usual
+    Python contract for a bad argument value). The message names the argument and says why.
+    """

@@ -44,14 +44,14 @@ from coupling.grid import CellGrid
 from coupling.geometry import interpolate_cell_field as _interpolate
 from coupling.geometry import (StencilOverlaps, boundary_geometry, disc_cell_overlaps,
                                         domain_area_fraction)
-from coupling.pressure.params import InvalidInputError
+from coupling.errors import InvalidInputError
+from coupling.constants import RHO_MIN_2D
 
 __all__ = ["grain_overlaps", "deposit", "deposit_sums", "fields_from_sums", "drag_forces",
            "cell_pressure_gradient", "interpolate_cell_field", "effective_solid_fraction",
            "RHO_MIN_2D"]
 
 #: rho_min (3D) = 0.25 (paper IV.A) expressed as a 2D fraction: 0.25 / (2/3).
-RHO_MIN_2D = 0.375
 
 
 def _check_grid(grid: CellGrid) -> None:

@@ -47,6 +47,7 @@ import numpy as np
 from coupling.errors import UserError
 from coupling.grid import CellGrid
 from coupling.io.atomic import atomic_path
+from coupling.constants import P_ATM_PA
 
 GRAIN_KEYS = ("x_m", "y_m", "r_m", "vx_m_s", "vy_m_s", "id")
 FIELD_KEYS = ("pressure_pa", "solid_fraction_2d")
@@ -56,7 +57,6 @@ OPTIONAL_GRAIN = ("p_par_pa", "friction_N", "sliding", "fx_drag_N", "fy_drag_N")
 OPTIONAL_FIELD = ("permeability_m2", "ux_m_s", "uy_m_s")
 OPTIONAL_SCALAR = ("overpressure_pa", "p_atm_pa", "gap_m", "bead_radius_m", "grid_margin_m")
 ALLOWED = REQUIRED + OPTIONAL_GRAIN + OPTIONAL_FIELD + OPTIONAL_SCALAR
-P_ATM_PA = 101325.0
 
 _NAME = re.compile(r"^snap_(\d{6,})\.npz$")
 

@@ -18,9 +18,9 @@ from typing import Any, Mapping, Optional
 
 from coupling.config import CASE_TABLES, from_table, read_toml, require_positive
 from coupling.errors import UserError
+from coupling.constants import RHO_GLASS_KG_M3
 
 #: Density of the glass beads [kg/m^3] (common conventions).
-RHO_GLASS_KG_M3 = 2600.0
 #: Standard gravity [m/s^2].
 G_M_S2 = 9.81
 

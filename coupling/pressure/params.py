@@ -12,15 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from coupling.errors import UserError
-
-
-class InvalidInputError(UserError, ValueError):
-    """Bad argument to a pressure/exchange kernel or parameter set.
-
-    Both a ``UserError`` (drivers print it as one line) and a ``ValueError`` (the usual
-    Python contract for a bad argument value). The message names the argument and says why.
-    """
+from coupling.errors import InvalidInputError, UserError  # noqa: F401 (InvalidInputError: re-exported)
+from coupling.constants import P_ATM_PA, RHO_MIN_3D
 
 
 def _check_positive(obj: object, *names: str) -> None:
@@ -57,10 +50,10 @@ class GasParams:
     """
 
     overpressure_pa: float = 0.0
-    p_atm_pa: float = 101325.0
+    p_atm_pa: float = P_ATM_PA
     viscosity_pa_s: float = 1.8e-5
     bead_radius_m: float = 56e-6
-    rho_min_3d: float = 0.25
+    rho_min_3d: float = RHO_MIN_3D
     gap_m: float = 1e-3
     air_density_atm_kg_m3: float = 1.204
 

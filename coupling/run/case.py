@@ -30,6 +30,7 @@ from coupling.errors import UserError
 from coupling.measure import MeasureParams
 from coupling.prepare.params import CellParams, PackingParams
 from coupling.pressure import GasParams, SolverParams
+from coupling.constants import P_ATM_PA, RHO_GLASS_KG_M3, RHO_MIN_2D, RHO_MIN_3D
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -59,7 +60,7 @@ class InjectionParams:
 
     overpressure_pa: float
     duration_s: float = 0.3
-    p_atm_pa: float = 101325.0
+    p_atm_pa: float = P_ATM_PA
     packing_dir: str | None = None
     stop_when_settled: bool = True
     initial_stress: str = "none"
@@ -84,7 +85,7 @@ class AirParams:
 
     viscosity_pa_s: float = 1.8e-5
     bead_radius_m: float = 56e-6
-    rho_min_3d: float = 0.25
+    rho_min_3d: float = RHO_MIN_3D
     air_density_atm_kg_m3: float = 1.204
 
     def __post_init__(self):
@@ -101,7 +102,7 @@ class GrainParams:
     cell (gap d, 3D solid fraction (2/3) rho_2D); its mass is (2/3) rho_glass d pi r^2, so
     LIGGGHTS (2D: mass = pi r^2 density) gets density = (2/3) rho_glass d."""
 
-    rho_glass_kg_m3: float = 2600.0
+    rho_glass_kg_m3: float = RHO_GLASS_KG_M3
 
     def __post_init__(self):
         require_positive(self, "rho_glass_kg_m3")
@@ -184,7 +185,7 @@ class NumericsParams:
     max_travel_per_coupling: float = 0.2
     cell_size_m: float = 1e-3
     skin_m: float = 2e-4
-    drag_rho_min_2d: float = 0.375
+    drag_rho_min_2d: float = RHO_MIN_2D
     max_overlap_fraction: float = 0.05
     seed: int = 1
     relax_s: float = 0.02
