@@ -131,6 +131,11 @@ SWEEPS = [
     ("sweep_full2", "cases/paper_2p34kPa",
      ["--overpressure-pa", "400,1000,1600,2200,2800", "--seeds", "1,2", "--set", "injection.duration_s=0.08",
       *FULL_SETS]),
+    # not full scale: the 7.5 cm cell (17 000 grains) of cases/small_*, the paper's stress-free
+    # preparation, overpressures scaled by 0.249 (the experiment's P1-P3 there: 50, 473, 598 Pa)
+    ("sweep_small", "cases/small_2p34kPa",
+     ["--overpressure-pa", "100,300,500,700", "--seeds", "1,2", "--set", "injection.duration_s=0.15",
+      "--set", "output.vtk=false", "--set", "output.figures=false"]),
 ]
 
 #: The paper's numbers (section III, V, VI) the report sets beside ours.
