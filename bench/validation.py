@@ -108,6 +108,8 @@ RUNS = [
         NOSHRINK, {**LONG, **FILL, "numerics.relax_s": 0.25, "numerics.relax_until": "rest", "injection.duration_s": 0.08}),
     Run("N01R_noshrink_fill_rest_100", "the same at 100 Pa (P1: does any grain move?)", 100,
         NOSHRINK, {**LONG, **FILL, "numerics.relax_s": 0.25, "numerics.relax_until": "rest", "injection.duration_s": 0.08}),
+    Run("N2R20_noshrink_fill_rest20_2k", "relaxed to rest with 20 ms without a grain leaving the rim (2 ms in N2R)", 2000,
+        NOSHRINK, {**LONG, **FILL, "numerics.relax_s": 0.3, "numerics.relax_until": "rest", "injection.duration_s": 0.05}),
     # convergence of the filling reading, in a 0.15 m cell (17 322 grains; 1 kPa): eq. 7
     # (close_packed_deviation 0.032), filling, relax 50 ms, with kn x 5, h / 2
     Run("M1_mid_fill_kn1", "0.15 m cell, eq. 7 (0.032) + filling, reference", 1000, MID_PACKING, {**MID}, MIDCELL),

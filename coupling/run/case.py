@@ -171,7 +171,7 @@ class NumericsParams:
         from that state.
     relax_until : when the relaxation may end before ``relax_s``: "no_sliding" (the plate
         friction holds every grain: the fix's sliding count is 0) or "rest" (at most 0.1 % of
-        the grains move faster than 1 mm/s and none left the open rim in the last 2 ms; the
+        the grains move faster than 1 mm/s and none left the open rim in the last 20 ms; the
         grains the rim lets go are removed as they cross it). A layer that carries the
         filling stress never reaches "no_sliding" (grains at the bound flicker), and its open
         rim keeps letting grains go for tens of ms: "rest" lets that finish before the valve.

@@ -67,8 +67,10 @@ FILL_SETTLED_SPEED_M_S = 1e-3
 
 _AUTO = "auto"
 
-#: relax_until = "rest": the open rim counts as settled once no grain has left it for this long [s].
-RIM_QUIET_S = 2e-3
+#: relax_until = "rest": the open rim counts as settled once no grain has left it for this long
+#: [s]. 2 ms was too short at full scale: 9 more grains crossed the rim in the 20 ms after the
+#: valve opened, at 100 Pa as at 2 kPa (docs/validation.md).
+RIM_QUIET_S = 0.02
 
 
 @dataclass

@@ -41,7 +41,9 @@ def valve_key(case, packing_summary: dict[str, Any]) -> str:
         "filling": {k: getattr(inj, k) for k in ("initial_stress", "fill_s", "fill_ramp_s")},
     }
     if nm.relax_until != "no_sliding":      # (absent at its default: the keys made before it stay valid)
+        from coupling.run.injection import RIM_QUIET_S
         key["numerics"]["relax_until"] = nm.relax_until
+        key["numerics"]["rim_quiet_s"] = RIM_QUIET_S
     text = json.dumps(key, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
