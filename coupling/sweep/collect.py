@@ -14,7 +14,7 @@ from typing import Any
 
 from coupling.config import read_toml
 from coupling.errors import UserError
-from coupling.sweep.thresholds import EXPERIMENT_PA, summarize
+from coupling.sweep.thresholds import experiment_scale, summarize
 
 COLUMNS = ["overpressure_pa", "seed", "regime", "r_i_m", "r_c_m", "A_i_m2", "A_c_m2", "k", "t_stable_s",
            "t_breakthrough_s", "n_grains_removed", "end_reason", "status", "wall_s", "run"]
@@ -36,6 +36,7 @@ def run_row(run_dir: Path, root: Path) -> dict[str, Any] | None:
         return None
     row: dict[str, Any] = {k: None for k in COLUMNS}
     row.update(overpressure_pa=float(config["injection"]["overpressure_pa"]), seed=int(config["packing"]["seed"]),
+               _cell=(float(config["cell"]["r_in_m"]), float(config["cell"]["r_out_m"])),
                status=state, run=str(run_dir.relative_to(root)) if run_dir.is_relative_to(root) else str(run_dir))
     if state == "complete":
         try:
@@ -81,7 +82,9 @@ def write_outputs(root: Path, rows: list[dict[str, Any]], *, figures: bool = Tru
     from coupling.io import write_json_atomic, write_text_atomic
     root = Path(root)
     write_text_atomic(root / "sweep.csv", csv_text(rows))
-    th = summarize(per_seed_regimes(rows))
+    cells = {r["_cell"] for r in rows if r.get("_cell")}
+    scale = experiment_scale(*cells.pop()) if len(cells) == 1 else 1.0
+    th = summarize(per_seed_regimes(rows), scale)
     th["runs"] = len(rows)
     write_json_atomic(root / "thresholds.json", th)
     if figures and rows:
@@ -105,11 +108,13 @@ def regime_diagram(rows, th, path: Path) -> None:
             x, y = zip(*pts)
             ax.plot([1e-3 * v for v in x], [v + 0.08 * (i - (len(seeds) - 1) / 2) for v in y], "o", ms=5,
                     label=f"seed {s}")
-    for name, (p, dp) in EXPERIMENT_PA.items():
+    scaled = th.get("experiment_scale", 1.0) != 1.0
+    for name, e in th["thresholds"].items():
+        p, dp = e["experiment_pa"], e["experiment_uncertainty_pa"]
         ax.axvline(1e-3 * p, color="0.4", ls="--", lw=1)
         if dp:
             ax.axvspan(1e-3 * (p - dp), 1e-3 * (p + dp), color="0.85", zorder=0)
-        ax.text(1e-3 * p, 4.35, f"{name} exp.", ha="center", fontsize=8, color="0.3")
+        ax.text(1e-3 * p, 4.35, f"{name} exp." + (" (scaled)" if scaled else ""), ha="center", fontsize=8, color="0.3")
     for name, e in th["thresholds"].items():
         if e["mean_pa"] is not None:
             ax.axvline(1e-3 * e["mean_pa"], color="C3", lw=1.2)
@@ -121,7 +126,8 @@ def regime_diagram(rows, th, path: Path) -> None:
     ax.set_xlabel("injection overpressure [kPa]")
     ax.set_ylabel("regime")
     ax.legend(fontsize=8, loc="lower right")
-    ax.set_title("regimes (markers), thresholds found (red, spread over seeds), experiment (grey)", fontsize=9)
+    ax.set_title("regimes (markers), thresholds found (red: spread over seeds), experiment (grey"
+                 + (f" x {th['experiment_scale']:.3g}: same rim gradient)" if scaled else ")"), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -17,6 +17,18 @@ from typing import Mapping
 THRESHOLDS = {"P1": 2, "P2": 3, "P3": 4}
 #: the experiment's values [Pa] and their uncertainty (paper III)
 EXPERIMENT_PA = {"P1": (200.0, None), "P2": (1900.0, 100.0), "P3": (2400.0, 100.0)}
+#: The experiment's cell (paper II): inlet and rim radii [m].
+EXPERIMENT_R_IN_M, EXPERIMENT_R_OUT_M = 0.003, 0.225
+
+
+def experiment_scale(r_in_m: float, r_out_m: float) -> float:
+    """Factor on the experiment's thresholds for a cell of other radii: the overpressure that
+    gives the same steady radial gradient at the open rim, dP / (r_out ln(r_out / r_in)) (the
+    scaling of cases/small_*; 1 for the experiment's cell)."""
+    import math as _m
+    return (r_out_m * _m.log(r_out_m / r_in_m)) / (EXPERIMENT_R_OUT_M * _m.log(EXPERIMENT_R_OUT_M / EXPERIMENT_R_IN_M))
+
+
 #: pressures are run on a grid of this spacing [Pa] (folder names, repeatable mid-points)
 PRESSURE_QUANTUM_PA = 0.1
 
@@ -79,23 +91,25 @@ def estimate(results: Mapping[float, int], regime: int) -> dict:
     return out
 
 
-def summarize(per_seed: Mapping[int, Mapping[float, int]]) -> dict:
+def summarize(per_seed: Mapping[int, Mapping[float, int]], scale: float = 1.0) -> dict:
     """thresholds.json: per threshold, each seed's estimate, the mean over the seeds that
     bracket it, their spread (standard deviation, min, max), and the pressures where seeds
-    disagree on the regime; the experiment's values beside them."""
-    out: dict = {"thresholds": {}, "non_monotone_pa": {}, "disagree_pa": []}
+    disagree on the regime; the experiment's values beside them, times ``scale`` for a cell
+    of other size (``experiment_scale``)."""
+    out: dict = {"thresholds": {}, "non_monotone_pa": {}, "disagree_pa": [], "experiment_scale": scale}
     for name, regime in THRESHOLDS.items():
         seeds = {int(s): estimate(res, regime) for s, res in sorted(per_seed.items())}
         vals = [e["value_pa"] for e in seeds.values() if e["value_pa"] is not None]
         entry = {"regime": regime, "seeds": {str(s): e for s, e in seeds.items()},
-                 "experiment_pa": EXPERIMENT_PA[name][0], "experiment_uncertainty_pa": EXPERIMENT_PA[name][1],
+                 "experiment_pa": scale * EXPERIMENT_PA[name][0],
+                 "experiment_uncertainty_pa": None if EXPERIMENT_PA[name][1] is None else scale * EXPERIMENT_PA[name][1],
                  "mean_pa": None, "std_pa": None, "min_pa": None, "max_pa": None, "n_seeds": len(vals)}
         if vals:
             mean = sum(vals) / len(vals)
             entry.update(mean_pa=mean, min_pa=min(vals), max_pa=max(vals),
                          std_pa=math.sqrt(sum((v - mean) ** 2 for v in vals) / len(vals)))
-            if EXPERIMENT_PA[name][0]:
-                entry["relative_error"] = (mean - EXPERIMENT_PA[name][0]) / EXPERIMENT_PA[name][0]
+            exp = scale * EXPERIMENT_PA[name][0]
+            entry["relative_error"] = (mean - exp) / exp
         out["thresholds"][name] = entry
     for s, res in sorted(per_seed.items()):
         bad = non_monotone(res)

@@ -93,3 +93,12 @@ def test_pressure_ranges_include_their_end():
 def test_bad_seeds_are_refused(text):
     with pytest.raises(UserError):
         parse_seeds(text)
+
+
+def test_experiment_thresholds_scale_to_the_same_rim_gradient():
+    from coupling.sweep.thresholds import experiment_scale
+    assert experiment_scale(0.003, 0.225) == pytest.approx(1.0)
+    # cases/small_2p34kPa: 2340 Pa at full scale is 582 Pa in the 7.5 cm cell
+    assert 2340.0 * experiment_scale(0.003, 0.075) == pytest.approx(582.0, rel=2e-3)
+    th = summarize({1: {100.0: 1, 1000.0: 3}}, scale=0.5)
+    assert th["thresholds"]["P2"]["experiment_pa"] == 950.0 and th["experiment_scale"] == 0.5
