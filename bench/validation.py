@@ -375,11 +375,13 @@ def sweep_section(runs_dir: Path) -> list[str]:
                 _fmt(s.get("ratio"), "{:.2f}"),
                 _fmt(1e4 * r["A_i_m2"] if r["A_i_m2"] is not None else None, "{:.2f}"), _fmt(r["k"]),
                 _fmt(r["t_stable_s"], "{:.3f}"), str(r["n_grains_removed"]), _fmt(r["wall_s"], "{:.0f}")]) + " |")
-        out += ["", "| threshold | experiment [kPa] | this sweep, mean over seeds [kPa] | seeds | relative error |",
+        out += ["", "| threshold | experiment [kPa] (scaled to the cell: same rim gradient) | this sweep, mean over seeds [kPa] | seeds | relative error |",
                 "| --- | --- | --- | --- | --- |"]
         for tname, e in th["thresholds"].items():
-            exp = f"{e['experiment_pa'] / 1e3:g}" + (f" +- {e['experiment_uncertainty_pa'] / 1e3:g}"
-                                                      if e["experiment_uncertainty_pa"] else "")
+            exp = f"{e['experiment_pa'] / 1e3:.3g}" + (f" +- {e['experiment_uncertainty_pa'] / 1e3:.2g}"
+                                                        if e["experiment_uncertainty_pa"] else "")
+            if th.get("experiment_scale", 1.0) != 1.0:
+                exp += f" (x {th['experiment_scale']:.3g})"
             per = "; ".join(f"seed {k_}: " + (f"{v['lo_pa'] / 1e3:g}-{v['hi_pa'] / 1e3:g}" if v["value_pa"] is not None
                                              else ("below the lowest" if v.get("below_all") else "above the highest"))
                             for k_, v in e["seeds"].items())
