@@ -311,7 +311,7 @@ def load_case(path: str | Path, overrides: dict[str, dict[str, Any]] | None = No
         if name not in data:
             raise UserError(f"{file}: missing table [{name}]")
     values = {name: from_table(cls, data.get(name), f"{file} [{name}]") for name, cls in TABLES.items()}
-    case = Case(name=file.parent.name, path=file.resolve(), overrides=dict(overrides or {}), **values)
+    case = Case(name=file.resolve().parent.name, path=file.resolve(), overrides=dict(overrides or {}), **values)
     _check_consistency(case, file)
     return case
 

@@ -148,3 +148,26 @@ def test_sigterm_writes_a_checkpoint_and_a_longer_resume_continues(tmp_path, cli
     assert s["simulated_s"] == pytest.approx(0.05)
     ts = read_timeseries(run / "timeseries.csv")
     assert np.all(np.diff(ts["t_s"]) > 0)                 # no row written twice
+
+
+@pytest.mark.mpi
+def test_two_ranks_resume_to_the_uninterrupted_result(tmp_path, cli_case):
+    """Under mpirun -np 2 the same holds to the last digit (measured: the time series and
+    the final snapshot identical)."""
+    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+           "OMPI_MCA_rmaps_base_oversubscribe": "1"}
+
+    def mpirun(*args):
+        return subprocess.run(["mpirun", "-np", "2", sys.executable, "-m", "coupling.cli", *args], capture_output=True,
+                              text=True, errors="replace", timeout=600, env=env)
+
+    ref, run = tmp_path / "ref", tmp_path / "short"
+    for out, dur in ((ref, "0.03"), (run, "0.015")):
+        proc = mpirun("run", str(cli_case), "--out", str(out), "--set", f"injection.duration_s={dur}")
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    assert 0.0 < _checkpoint_time(run) < 0.015
+    again = mpirun("run", "--resume", str(run), "--set", "injection.duration_s=0.03")
+    assert again.returncode == 0, again.stderr[-2000:]
+    sa = json.loads((ref / "summary.json").read_text())
+    sb = json.loads((run / "summary.json").read_text())
+    assert_same_run(ref, run, sa, sb, ignore=("mpi_ranks",))
