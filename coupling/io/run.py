@@ -12,7 +12,8 @@ from coupling.io.atomic import write_json_atomic
 from coupling.io.figures import write_figures
 from coupling.io.snapshots import read_snapshot, snapshot_paths
 from coupling.io.timeseries import write_timeseries
-from coupling.measure import MEASURE_UNITS, MeasureParams, Measurer, summarize_series
+from coupling.measure import MEASURE_UNITS, MeasureParams, Measurer
+from coupling.measure.series import run_measures
 
 MEASURE_COLUMNS = ["t_s"] + list(MEASURE_UNITS)
 
@@ -44,11 +45,8 @@ def analyze_run(run_dir: str | os.PathLike, params: MeasureParams | None = None,
         rows.append(mf.values | {"index": s.index})
         if pos in keep:
             kept[pos] = (s, mf)
-    summary = summarize_series(rows, params, first.r_out_m)
-    last = rows[-1]
-    summary |= {k: last[k] for k in ("r_i_m", "r_c_m", "r_d_m", "r_min_m", "r_max_m", "ratio",
-                                     "A_i_m2", "A_c_m2", "k", "k_density", "r_front_m")}
-    summary |= {"n_snapshots": len(rows), "t_end_s": last["t_s"], "params": params.to_dict()}
+    summary = run_measures(rows, params, first.r_out_m)
+    summary |= {"n_snapshots": len(rows), "t_end_s": rows[-1]["t_s"], "params": params.to_dict()}
     out = Path(out_dir) if out_dir is not None else Path(run_dir) / "analysis"
     write_timeseries(out / "measures.csv", rows, columns=["index"] + MEASURE_COLUMNS,
                      units={"index": "1"} | MEASURE_UNITS)

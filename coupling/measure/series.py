@@ -70,3 +70,18 @@ def summarize_series(rows: Sequence[Mapping[str, Any]], params: MeasureParams, r
         "t_breakthrough_s": first_time(t, brk),
         "t_front_at_rim_s": first_time(t, np.nan_to_num(col["r_front_m"], nan=0.0) >= r_out_m - params.rim_tolerance_m),
     }
+
+
+#: The last snapshot's measures a run-level summary carries (summary.json, measures.json).
+LAST_SNAPSHOT_KEYS = ("r_i_m", "r_c_m", "r_d_m", "r_min_m", "r_max_m", "ratio", "A_i_m2", "A_c_m2", "k",
+                      "k_density", "r_front_m")
+
+
+def run_measures(rows: Sequence[Mapping[str, Any]], params: MeasureParams, r_out_m: float) -> dict[str, Any]:
+    """The measures of a whole run, as the run's summary.json and ``heleshaw analyze``'s
+    measures.json both give them: ``summarize_series`` (regime, t_stable_s, t_breakthrough_s,
+    t_front_at_rim_s) and the last snapshot's LAST_SNAPSHOT_KEYS."""
+    out = summarize_series(rows, params, r_out_m)
+    last = rows[-1]
+    out.update({k: last.get(k) for k in LAST_SNAPSHOT_KEYS})
+    return out

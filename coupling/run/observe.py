@@ -18,6 +18,7 @@ from coupling.errors import NumericalError
 from coupling.io import TimeseriesWriter, write_json_atomic, write_snapshot, write_vtk
 from coupling.io.snapshots import Snapshot
 from coupling.measure import MEASURE_UNITS, Measurer, summarize_series
+from coupling.measure.series import run_measures
 from coupling.pressure import permeability_from_solid_fraction_2d
 
 #: Columns of timeseries.csv beyond the measures, with units.
@@ -232,15 +233,10 @@ class RunObserver:
         if self.rank != 0:
             return None
         case, rows = self.case, self.rows
-        series = summarize_series(rows, case.measure, case.cell.r_out_m)
+        measures = run_measures(rows, case.measure, case.cell.r_out_m)
         last = rows[-1]
         summary = {
-            "case": case.name, "overpressure_pa": case.injection.overpressure_pa,
-            "regime": series["regime"],
-            **{k: last.get(k) for k in ("r_i_m", "r_c_m", "r_d_m", "r_min_m", "r_max_m", "ratio", "A_i_m2",
-                                       "A_c_m2", "k", "r_front_m")},
-            "t_stable_s": series["t_stable_s"], "t_breakthrough_s": series["t_breakthrough_s"],
-            "t_front_at_rim_s": series["t_front_at_rim_s"],
+            "case": case.name, "overpressure_pa": case.injection.overpressure_pa, **measures,
             "n_grains_initial": run.n_initial, "n_grains_final": int(last["n_grains"]),
             "n_grains_removed": run.n_removed, "simulated_s": last["t_s"], "wall_time_s": round(wall_s, 2),
             "wall_time_breakdown_s": run.timers.as_dict(), "mpi_ranks": run.comm.Get_size(),
