@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from coupling.errors import InvalidInputError, UserError  # noqa: F401 (InvalidInputError: re-exported)
+from coupling.errors import InvalidInputError  # noqa: F401 (re-exported: coupling.pressure.InvalidInputError)
 from coupling.constants import P_ATM_PA, RHO_MIN_3D
 
 
