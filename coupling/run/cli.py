@@ -206,7 +206,7 @@ def main(args: argparse.Namespace) -> int:
     from mpi4py import MPI
 
     from coupling.run.case import load_case
-    from coupling.run.driver import default_run_dir, run_injection, write_status
+    from coupling.run.driver import default_run_dir, run_injection, run_with_status
 
     if getattr(args, "resume", None):
         from coupling.run.resume import resume_main
@@ -222,25 +222,8 @@ def main(args: argparse.Namespace) -> int:
     packing = get_packing(case, comm)       # a failed rain: NumericalError, exit 3, no run folder
     case = check_packing_matches(case, packing)
     run_dir = _on_root(comm, lambda: claim_run_dir(run_dir, numbered))
-    try:
-        result = run_injection(case, packing, run_dir, comm=comm)
-    except NumericalError as exc:           # reported by coupling.cli: one line, exit 3
-        if rank == 0:
-            write_status(run_dir, "failed", reason=str(exc))
-        raise
-    except KeyboardInterrupt:
-        if rank == 0:
-            resumable = (run_dir / "checkpoint.npz").is_file()
-            write_status(run_dir, "interrupted",
-                         reason=("checkpoint written: heleshaw run --resume to continue" if resumable
-                                 else "interrupted before the first checkpoint"))
-        raise
-    except UserError as exc:
-        if rank == 0:
-            write_status(run_dir, "failed", reason=str(exc))
-        raise
+    result = run_with_status(run_dir, rank, lambda: run_injection(case, packing, run_dir, comm=comm))
     if rank == 0:
-        write_status(run_dir, "complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
         s = result.summary
         fmt = lambda v, scale=1e3, unit="mm": "-" if v is None else f"{scale * v:.1f} {unit}"
         print(f"heleshaw run: {case.name}: regime {s.get('regime')}, r_i = {fmt(s.get('r_i_m'))}, "

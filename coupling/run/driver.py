@@ -20,7 +20,7 @@ from coupling.io import write_json_atomic
 from coupling.run.case import Case
 from coupling.run.injection import InjectionRun, RunResult, Timers, interval_steps
 
-__all__ = ["run_injection", "write_status", "default_run_dir", "InjectionRun", "RunResult", "Timers",
+__all__ = ["run_injection", "run_with_status", "write_status", "default_run_dir", "InjectionRun", "RunResult", "Timers",
            "interval_steps"]
 
 
@@ -30,6 +30,30 @@ def write_status(run_dir: Path, status: str, **extra) -> None:
     (that process still runs on that host) or dead (killed: resume it)."""
     write_json_atomic(run_dir / "status.json", {"status": status, **extra, "pid": os.getpid(),
                                                 "host": socket.gethostname()})
+
+
+def run_with_status(run_dir: Path, rank: int, body):
+    """``body()`` (the run), with status.json saying how it ended: ``failed`` with the reason
+    (a numerical failure or bad input met while running: re-raised, coupling.cli prints the
+    one line), ``interrupted`` (with or without a checkpoint to resume from), ``complete``.
+    Shared by ``heleshaw run`` and ``heleshaw run --resume``; returns what ``body`` returns."""
+    from coupling.errors import NumericalError, UserError
+    try:
+        result = body()
+    except (NumericalError, UserError) as exc:
+        if rank == 0:
+            write_status(run_dir, "failed", reason=str(exc))
+        raise
+    except KeyboardInterrupt:
+        if rank == 0:
+            resumable = (Path(run_dir) / "checkpoint.npz").is_file()
+            write_status(run_dir, "interrupted",
+                         reason=("checkpoint written: heleshaw run --resume to continue" if resumable
+                                 else "interrupted before the first checkpoint"))
+        raise
+    if rank == 0:
+        write_status(run_dir, "complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
+    return result
 
 
 def default_run_dir(case: Case) -> Path:

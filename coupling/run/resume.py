@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from coupling.errors import NumericalError, UserError
+from coupling.errors import UserError
 
 #: What --set may change when resuming.
 RESUMABLE = {("injection", "duration_s"), ("injection", "stop_when_settled")}
@@ -33,7 +33,7 @@ def resume_main(args) -> int:
     from coupling.run import checkpoint
     from coupling.run.case import load_case
     from coupling.run.cli import parse_overrides
-    from coupling.run.driver import write_status
+    from coupling.run.driver import run_with_status, write_status
     from coupling.run.injection import InjectionRun
 
     comm = MPI.COMM_WORLD
@@ -59,18 +59,8 @@ def resume_main(args) -> int:
         write_status(run_dir, "incomplete", reason=f"resumed from the checkpoint at t = {t_ck:g} s",
                      started=time.strftime("%Y-%m-%dT%H:%M:%S"))
         print(f"heleshaw run: resuming {run_dir} from t = {t_ck:g} s", file=sys.stderr)
-    try:
-        result = run.run()
-    except NumericalError as exc:           # reported by coupling.cli: one line, exit 3
-        if rank == 0:
-            write_status(run_dir, "failed", reason=str(exc))
-        raise
-    except KeyboardInterrupt:
-        if rank == 0:
-            write_status(run_dir, "interrupted", reason="checkpoint written: heleshaw run --resume to continue")
-        raise
+    result = run_with_status(run_dir, rank, run.run)
     if rank == 0:
-        write_status(run_dir, "complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
         s = result.summary
         print(f"heleshaw run: {run.case.name}: regime {s.get('regime')}, end {s.get('end_reason')}, "
               f"removed {s.get('n_grains_removed')} grains; results in {run_dir}", file=sys.stderr)
