@@ -4,7 +4,8 @@
 #      a C++ compiler, make, Python venv support;
 #   2. a virtual environment .venv/ with the project and its Python dependencies
 #      (numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest);
-#   3. the fix plugin fix_plate_friction/build/libheleshaw_fixes.so.
+#   3. the fix plugin fix_plate_friction/build/libheleshaw_fixes.so (the editable install
+#      builds it; step 3 rebuilds it when its sources changed since).
 # Usage: ./install.sh            (as root, or with sudo available)
 # Re-running it only does what is missing.
 set -euo pipefail
@@ -51,7 +52,7 @@ if [ ! -x .venv/bin/python ]; then
   "$py" -m venv .venv
 fi
 if ! .venv/bin/python -c "import coupling, numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest" >/dev/null 2>&1 \
-   || [ pyproject.toml -nt .venv/.installed ]; then
+   || [ pyproject.toml -nt .venv/.installed ] || [ setup.py -nt .venv/.installed ]; then
   say "installing the project and its Python dependencies into .venv"
   .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -e ".[test]"

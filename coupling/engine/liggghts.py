@@ -2,9 +2,9 @@
 
 This is the only module of the project that calls ctypes. It wraps the whole
 ``library.h`` of LIGGGHTS 3.8 (a LAMMPS-2013 style API) and the heleshaw plugin
-library (``fix_plate_friction/``) that registers the project's fixes in the stock
-Debian library and exposes what ``library.h`` lacks (the force array of
-``fix external``).
+library (``fix_plate_friction/``, found through ``coupling.resources``) that registers
+the project's fixes in the stock Debian library and exposes what ``library.h`` lacks (the
+force array of ``fix external``).
 
 Usage::
 
@@ -33,28 +33,24 @@ import ctypes
 import ctypes.util
 import os
 import re
-import subprocess
 import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from coupling import resources
 from coupling.errors import UserError
 
 #: Environment variable with the full path of libliggghts.so (overrides the search).
 ENV_LIBRARY = "HELESHAW_LIGGGHTS_LIBRARY"
 #: Environment variable with the full path of the heleshaw plugin library.
-ENV_PLUGIN = "HELESHAW_PLUGIN_LIBRARY"
+ENV_PLUGIN = resources.ENV_PLUGIN
 
 INSTALL_HINT = (
     "LIGGGHTS-PUBLIC 3.8 shared library not found. On Debian/Ubuntu: "
     "'apt-get install liggghts libliggghts-dev libopenmpi-dev' (or run ./install.sh); "
     f"elsewhere build LIGGGHTS as a shared library and set {ENV_LIBRARY}=/path/to/libliggghts.so")
-
-_REPO = Path(__file__).resolve().parents[2]
-_PLUGIN_SRC = _REPO / "fix_plate_friction"
-_PLUGIN_DEFAULT = _PLUGIN_SRC / "build" / "libheleshaw_fixes.so"
 
 _VAR_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -146,55 +142,22 @@ def load_library():
 
 
 def plugin_path() -> Path:
-    env = os.environ.get(ENV_PLUGIN)
-    return Path(env) if env else _PLUGIN_DEFAULT
-
-
-def _plugin_stale(path: Path) -> bool:
-    if not path.is_file():
-        return True
-    if path != _PLUGIN_DEFAULT or not _PLUGIN_SRC.is_dir():
-        return False
-    mtime = path.stat().st_mtime
-    return any(p.stat().st_mtime > mtime for p in _PLUGIN_SRC.glob("*.[ch]*") if p.is_file())
-
-
-def build_plugin(quiet: bool = True) -> Path:
-    """(Re)build the plugin from fix_plate_friction/ with make; returns its path."""
-    if not (_PLUGIN_SRC / "Makefile").is_file():
-        raise EngineNotFound(f"plugin sources not found in {_PLUGIN_SRC}")
-    proc = subprocess.run(["make", "-C", str(_PLUGIN_SRC)], capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise EngineNotFound(
-            "building the fix plugin failed (make -C fix_plate_friction): "
-            + (proc.stdout + proc.stderr).strip().splitlines()[-1]
-            + " -- needs g++, libopenmpi-dev and libliggghts-dev (./install.sh installs them)")
-    if not quiet:
-        print(proc.stdout, end="")
-    return _PLUGIN_DEFAULT
+    """The plugin library to load (``coupling.resources.plugin_library``); EngineNotFound,
+    naming the command that builds it, if it is missing or older than its sources."""
+    try:
+        return resources.plugin_library()
+    except resources.ResourceMissing as exc:
+        raise EngineNotFound(str(exc)) from None
 
 
 def load_plugin(comm=None):
-    """Load the heleshaw plugin, building it first (rank 0 only) if missing or stale."""
+    """Load the heleshaw plugin (built at install, or by ``make`` in a checkout: never here).
+
+    ``comm`` is accepted for the callers' symmetry; every rank checks the same file itself."""
     if "plugin" in _lib_cache:
         return _lib_cache["plugin"]
     load_library()
     path = plugin_path()
-    rank = comm.Get_rank() if comm is not None else 0
-    if path == _PLUGIN_DEFAULT and _plugin_stale(path):
-        error = None
-        if rank == 0:
-            try:
-                build_plugin()
-            except EngineNotFound as exc:
-                error = str(exc)
-        if comm is not None:
-            error = comm.bcast(error, root=0)
-        if error:
-            raise EngineNotFound(error)
-    if not path.is_file():
-        raise EngineNotFound(f"fix plugin not found at {path}: run 'make -C fix_plate_friction' "
-                             f"or set {ENV_PLUGIN}")
     try:
         lib = ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
     except OSError as exc:
@@ -213,7 +176,7 @@ def load_plugin(comm=None):
         _declare(lib, sig)
     except AttributeError as exc:        # a plugin built from older sources (HELESHAW_PLUGIN_LIBRARY)
         raise EngineNotFound(f"fix plugin {path} is older than this binding ({exc}); rebuild it: "
-                             f"make -C fix_plate_friction") from None
+                             f"{resources.build_command()}") from None
     _lib_cache["plugin"] = lib
     return lib
 

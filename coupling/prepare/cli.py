@@ -5,24 +5,25 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from coupling import resources
 from coupling.errors import UserError
 from coupling.io.folders import check_creatable
 from coupling.prepare.driver import prepare_packing
 from coupling.prepare.params import load_case
-from coupling.prepare.runner import REPO_ROOT
 
 
 def case_file(case: str) -> Path:
-    """CASE is a case name (cases/<name>/case.toml), a case folder or a case file."""
+    """CASE is a case file, a case folder or the name of a shipped case (cases/<name>/case.toml
+    of the checkout or of the installed package, ``coupling.resources``)."""
     p = Path(case)
     if p.is_file():                 # any file: one that is not TOML is refused by the reader
         return p
     if p.is_dir() and (p / "case.toml").is_file():
         return p / "case.toml"
-    named = REPO_ROOT / "cases" / case / "case.toml"
-    if named.is_file():
-        return named
-    raise UserError(f"case {case!r} not found: no {p} file, no {p / 'case.toml'}, no {named}")
+    try:
+        return resources.shipped_case(case)
+    except resources.ResourceMissing as exc:
+        raise UserError(f"case {case!r} not found: no {p} file, no {p / 'case.toml'}, {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:

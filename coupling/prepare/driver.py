@@ -34,7 +34,7 @@ from coupling.prepare import kernels, output
 from coupling.prepare.params import CellParams, GrainSizes, PackingParams, grain_sizes
 from coupling.prepare.geometric import geometric_deposition
 from coupling.prepare.rain import FILL_FRACTION_ESTIMATE, Pile, RainNumerics, rain, rain_numerics
-from coupling.prepare.runner import INPUTS_DIR
+from coupling.prepare.runner import script_path
 
 #: Bump when the algorithm changes in a way that changes packings for the same parameters.
 ALGORITHM_VERSION = 1
@@ -69,7 +69,7 @@ class PreparedPacking:
 
 def params_hash(cell: CellParams, packing: PackingParams) -> str:
     """Hash of everything that determines the packing: parameters, script text, algorithm."""
-    script = (INPUTS_DIR / "prepare_rain.in").read_bytes()
+    script = script_path("prepare_rain.in").read_bytes()
     blob = json.dumps({"cell": to_table(cell), "packing": to_table(packing),
                        "algorithm": ALGORITHM_VERSION,
                        "script_sha256": hashlib.sha256(script).hexdigest()},

@@ -20,17 +20,13 @@ import subprocess
 from pathlib import Path
 from typing import Mapping
 
+from coupling import resources
 from coupling.errors import NumericalError, UserError
-
-REPO_ROOT = Path(__file__).resolve().parents[2]
-INPUTS_DIR = REPO_ROOT / "liggghts_inputs"
 
 
 def script_path(name: str) -> Path:
-    p = INPUTS_DIR / name
-    if not p.is_file():
-        raise UserError(f"LIGGGHTS input script not found: {p}")
-    return p
+    """The project's LIGGGHTS input script ``name`` (``coupling.resources``)."""
+    return resources.input_script(name)
 
 
 def _format(value: object) -> str:

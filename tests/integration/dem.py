@@ -10,11 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
+from coupling import resources
 from coupling.engine import Liggghts
 from coupling.engine.datafile import write_data
 
 REPO = Path(__file__).resolve().parents[2]
-LAYER_SCRIPT = REPO / "liggghts_inputs" / "hele_shaw_layer.in"
+LAYER_SCRIPT = resources.input_script("hele_shaw_layer.in")     # the one the runs read
 
 RHO_GLASS = 2600.0      # kg/m^3
 GAP_M = 1e-3

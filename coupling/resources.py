@@ -1,0 +1,124 @@
+"""Where the package's data files are: the one module that knows.
+
+The data files are the LIGGGHTS input scripts (``liggghts_inputs/``), the fix plugin
+(``fix_plate_friction/``: sources, doc page and the compiled ``build/libheleshaw_fixes.so``)
+and the shipped cases (``cases/<name>/case.toml``). They are found in ``coupling/data/``,
+laid out as the repository's top level, in every way the package is used:
+
+- in a checkout (and so in an editable install, ``pip install -e .``),
+  ``coupling/data/liggghts_inputs``, ``.../fix_plate_friction`` and ``.../cases`` are
+  symlinks to the top-level folders, the sources of truth;
+- in an installed package (``pip install .``) they are copies, package data that the build
+  (``setup.py``) put in the wheel after compiling the plugin with ``make``.
+
+Nothing here runs ``make``: a plugin that is missing, or in a checkout older than its
+sources, is a one-line error naming the command that builds it. ``HELESHAW_PLUGIN_LIBRARY``
+overrides the plugin's path (used as given: no staleness check).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from coupling.errors import UserError
+
+#: The folder holding liggghts_inputs/, fix_plate_friction/ and cases/ (symlinks in a checkout).
+DATA = Path(__file__).resolve().parent / "data"
+
+#: Environment variable with the full path of the heleshaw plugin library.
+ENV_PLUGIN = "HELESHAW_PLUGIN_LIBRARY"
+
+PLUGIN_LIBRARY = Path("build") / "libheleshaw_fixes.so"   # relative to the plugin folder
+
+
+class ResourceMissing(UserError):
+    """A data file of the package is not where it should be (or is out of date)."""
+
+
+def in_checkout() -> bool:
+    """True when the data are the checkout's top-level folders (coupling/data/* are symlinks)."""
+    return (DATA / "fix_plate_friction").is_symlink()
+
+
+def inputs_dir() -> Path:
+    """The folder of the LIGGGHTS input scripts."""
+    return (DATA / "liggghts_inputs").resolve()
+
+
+def input_script(name: str) -> Path:
+    """The LIGGGHTS input script ``name`` (e.g. ``"hele_shaw_layer.in"``)."""
+    p = inputs_dir() / name
+    if not p.is_file():
+        raise ResourceMissing(f"LIGGGHTS input script not found: {p}")
+    return p
+
+
+def plugin_dir() -> Path:
+    """The folder of the fix plugin: its Makefile, sources, doc/ and build/."""
+    return (DATA / "fix_plate_friction").resolve()
+
+
+def build_command() -> str:
+    """The shell command that (re)builds the plugin where this package looks for it."""
+    return f"make -C {plugin_dir()}"
+
+
+def fix_doc() -> Path:
+    """The doc page of ``fix plate_friction`` (LIGGGHTS's format)."""
+    return plugin_dir() / "doc" / "fix_plate_friction.txt"
+
+
+def _plugin_sources(folder: Path) -> list[Path]:
+    """What the plugin is built from (the prerequisites of its make rule)."""
+    return [p for p in (*folder.glob("*.cpp"), *folder.glob("*.h"), folder / "Makefile") if p.is_file()]
+
+
+def plugin_library() -> Path:
+    """Path of the plugin library to load.
+
+    ``$HELESHAW_PLUGIN_LIBRARY`` if set (it must exist); else the package's own
+    ``fix_plate_friction/build/libheleshaw_fixes.so``, which must exist and, in a checkout,
+    be newer than its sources. ResourceMissing (one line, naming the build command) otherwise.
+    """
+    env = os.environ.get(ENV_PLUGIN)
+    if env:
+        if not Path(env).is_file():
+            raise ResourceMissing(f"{ENV_PLUGIN}={env} does not exist: unset it, or build the plugin "
+                                  f"with '{build_command()}' and point it there")
+        return Path(env)
+    path = plugin_dir() / PLUGIN_LIBRARY
+    if not path.is_file():
+        raise ResourceMissing(f"fix plugin not found at {path}: build it with '{build_command()}' "
+                              f"(needs g++, libopenmpi-dev, libliggghts-dev; ./install.sh does it all)")
+    if in_checkout():
+        # an installed copy is not checked: its files all carry the time they were unpacked
+        mtime = path.stat().st_mtime
+        newer = sorted(p.name for p in _plugin_sources(plugin_dir()) if p.stat().st_mtime > mtime)
+        if newer:
+            raise ResourceMissing(f"fix plugin {path} is older than its sources ({', '.join(newer)}): "
+                                  f"rebuild it with '{build_command()}'")
+    return path
+
+
+def cases_dir() -> Path:
+    """The folder of the shipped cases."""
+    return (DATA / "cases").resolve()
+
+
+def shipped_cases() -> list[str]:
+    """Names of the shipped cases (folders of cases/ with a case.toml)."""
+    folder = cases_dir()
+    if not folder.is_dir():
+        return []
+    return sorted(p.name for p in folder.iterdir() if (p / "case.toml").is_file())
+
+
+def shipped_case(name: str) -> Path:
+    """The case file ``cases/<name>/case.toml`` of the shipped case ``name``; ResourceMissing
+    if there is none (a name with a path separator is no shipped case's name)."""
+    file = cases_dir() / name / "case.toml"
+    if not name or "/" in name or os.sep in name or name in (".", "..") or not file.is_file():
+        known = ", ".join(shipped_cases()) or "none"
+        raise ResourceMissing(f"no shipped case {name!r} (no {file}; shipped: {known})")
+    return file
