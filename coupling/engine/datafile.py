@@ -1,9 +1,11 @@
-"""LIGGGHTS data files of 2D packings (atom_style sphere).
+"""LIGGGHTS data files of 2D packings (atom_style sphere): the one writer of the project.
 
 The one format every stage exchanges with LIGGGHTS: ``Atoms`` lines are
-``id type diameter density x y z`` (SI: m, kg/m^3 as LIGGGHTS's 2D "density", m).
-Two atom types are always declared: 1 = mobile grains, 2 = frozen grains
-(see liggghts_inputs/hele_shaw_layer.in).
+``id type diameter density x y z`` (SI: m, kg/m^3 as LIGGGHTS's 2D "density", m), numbers
+written with repr (read back exactly). The run's files declare two atom types, 1 = mobile
+grains, 2 = frozen grains (see liggghts_inputs/hele_shaw_layer.in); the preparation's files
+(the rain cloud, packing.data) declare one (liggghts_inputs/prepare_rain.in gives its
+per-type properties for one type).
 """
 
 from __future__ import annotations
@@ -16,11 +18,12 @@ import numpy as np
 
 def write_data(path: str | os.PathLike, x_m, y_m, radius_m, density, *,
                box_m: tuple[float, float, float, float], types=None, ids=None, velocities=None,
-               z_half_m: float = 5e-4, title: str = "heleshaw 2D packing") -> None:
+               z_half_m: float = 5e-4, title: str = "heleshaw 2D packing", atom_types: int = 2) -> None:
     """Write a data file atomically (temporary name, then rename).
 
-    ``box_m`` = (xlo, xhi, ylo, yhi); ``density`` scalar or per grain; ``types``
-    per grain (default all 1); ``ids`` per grain (default 1..n); ``velocities`` = (vx, vy)
+    ``box_m`` = (xlo, xhi, ylo, yhi), z in [-z_half_m, z_half_m]; ``density`` scalar or per
+    grain; ``types`` per grain (default all 1), each in 1..``atom_types`` (the number of atom
+    types the file declares); ``ids`` per grain (default 1..n); ``velocities`` = (vx, vy)
     [m/s] per grain writes a Velocities section (angular velocities 0: the contacts and the
     plate friction exert no torque). Numbers are written with repr: read back exactly.
     """
@@ -34,10 +37,12 @@ def write_data(path: str | os.PathLike, x_m, y_m, radius_m, density, *,
         raise ValueError("write_data: positions must be finite and radii positive")
     rho = np.broadcast_to(np.asarray(density, float), (n,))
     t = np.ones(n, int) if types is None else np.asarray(types, int)
+    if n and (t.min() < 1 or t.max() > atom_types):
+        raise ValueError(f"write_data: atom types must be in 1..{atom_types}")
     xlo, xhi, ylo, yhi = box_m
     if n and (x.min() < xlo or x.max() > xhi or y.min() < ylo or y.max() > yhi):
         raise ValueError("write_data: grains outside the box")
-    lines = [title, "", f"{n} atoms", "2 atom types", "",
+    lines = [title, "", f"{n} atoms", f"{int(atom_types)} atom types", "",
              f"{float(xlo)!r} {float(xhi)!r} xlo xhi", f"{float(ylo)!r} {float(yhi)!r} ylo yhi",
              f"{-float(z_half_m)!r} {float(z_half_m)!r} zlo zhi", "", "Atoms", ""]
     idx = np.arange(1, n + 1) if ids is None else np.asarray(ids, np.int64)
@@ -52,19 +57,3 @@ def write_data(path: str | os.PathLike, x_m, y_m, radius_m, density, *,
     tmp.write_text("\n".join(lines) + "\n" + body + "\n")
     os.replace(tmp, p)
 
-
-def read_data(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """Read back a data file written by ``write_data`` (Atoms section of atom_style sphere)."""
-    text = Path(path).read_text().splitlines()
-    try:
-        start = next(i for i, l in enumerate(text) if l.strip() == "Atoms") + 1
-    except StopIteration:
-        raise ValueError(f"{path}: no Atoms section") from None
-    end = next((i for i, l in enumerate(text) if i >= start and l.strip() == "Velocities"), len(text))
-    rows = [l.split() for l in text[start:end] if l.strip()]
-    rows = [r for r in rows if r[0].isdigit()]
-    a = np.array(rows, dtype=float).reshape(-1, 7)
-    order = np.argsort(a[:, 0])
-    a = a[order]
-    return {"id": a[:, 0].astype(int), "type": a[:, 1].astype(int), "radius_m": a[:, 2] / 2,
-            "density": a[:, 3], "x_m": a[:, 4], "y_m": a[:, 5]}

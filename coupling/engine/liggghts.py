@@ -337,20 +337,6 @@ class Liggghts:
     def ntimestep(self) -> int:
         return int(ctypes.cast(self._global_ptr("ntimestep"), _c_int64_p)[0])
 
-    @property
-    def dt(self) -> float:
-        """Time step [s in SI units]."""
-        return ctypes.cast(self._global_ptr("dt"), _c_double_p)[0]
-
-    @property
-    def box(self) -> np.ndarray:
-        """Box bounds, shape (3, 2): [[xlo, xhi], [ylo, yhi], [zlo, zhi]]."""
-        out = np.empty((3, 2))
-        for k, ax in enumerate("xyz"):
-            for m, side in enumerate(("lo", "hi")):
-                out[k, m] = ctypes.cast(self._global_ptr(f"box{ax}{side}"), _c_double_p)[0]
-        return out
-
     # --- per-atom arrays (views) ---------------------------------------------------------
     def atom_array(self, name: str) -> np.ndarray:
         """Numpy view of a per-atom array of the local atoms.
@@ -381,23 +367,12 @@ class Liggghts:
     id = property(lambda self: self.atom_array("id"), doc="atom IDs (nlocal,)")
     type = property(lambda self: self.atom_array("type"), doc="atom types (nlocal,)")
 
-    # --- computes, fixes, variables -----------------------------------------------------
-    def compute_scalar(self, compute_id: str) -> float:
-        ptr = self._lib.lammps_extract_compute(self._handle(), compute_id.encode(), 0, 0)
-        if not ptr:
-            raise KeyError(f"no global scalar from compute {compute_id!r}")
-        return ctypes.cast(ptr, _c_double_p)[0]
-
+    # --- fixes ----------------------------------------------------------------------------
     def fix_scalar(self, fix_id: str) -> float:
-        return self._fix_global(fix_id, 0, 0)
-
-    def fix_vector(self, fix_id: str, i: int) -> float:
-        return self._fix_global(fix_id, 1, i)
-
-    def _fix_global(self, fix_id: str, kind: int, i: int) -> float:
-        ptr = self._lib.lammps_extract_fix(self._handle(), fix_id.encode(), 0, kind, i, 0)
+        """Global scalar of a fix (e.g. ``fix plate_friction``: the number of sliding grains)."""
+        ptr = self._lib.lammps_extract_fix(self._handle(), fix_id.encode(), 0, 0, 0, 0)
         if not ptr:
-            raise KeyError(f"fix {fix_id!r} has no global {'scalar' if kind == 0 else 'vector'}")
+            raise KeyError(f"fix {fix_id!r} has no global scalar")
         value = ctypes.cast(ptr, _c_double_p)[0]
         self._lib.lammps_free(ptr)   # library.cpp mallocs the global value
         return value
@@ -424,31 +399,7 @@ class Liggghts:
             raise KeyError(f"no 'fix external' with ID {fix_id!r}")
         return np.ctypeslib.as_array(ptr, shape=(n, 3)) if n else np.zeros((0, 3))
 
-    def variable(self, name: str) -> float:
-        """Value of an equal-style variable."""
-        ptr = self._lib.lammps_extract_variable(self._handle(), name.encode(), None)
-        if not ptr:
-            raise KeyError(f"no equal-style variable {name!r}")
-        value = ctypes.cast(ptr, _c_double_p)[0]
-        self._lib.lammps_free(ptr)
-        return value
-
-    def has_fix_style(self, style: str) -> bool:
-        return bool(self._plugin.heleshaw_has_fix_style(self._handle(), style.encode()))
-
-    # --- whole-system gathers (rank-independent order: by atom ID) --------------------
-    def gather(self, name: str, count: int, dtype=np.float64) -> np.ndarray:
-        """All atoms' values of a per-atom quantity, ordered by ID (IDs must be 1..N).
-
-        Collective: every rank calls it and receives the full array.
-        """
-        n = self.natoms
-        kind = 1 if dtype == np.float64 else 0
-        out = np.zeros(n * count, dtype=np.float64 if kind else np.int32)
-        self._lib.lammps_gather_atoms(self._handle(), name.encode(), kind, count,
-                                      out.ctypes.data_as(ctypes.c_void_p))
-        return out.reshape(n, count) if count > 1 else out
-
     @staticmethod
     def plugin_version() -> str:
+        """Version string of the loaded plugin (install.sh prints it to check the install)."""
         return load_plugin().heleshaw_plugin_version().decode()

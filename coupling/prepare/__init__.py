@@ -10,12 +10,13 @@ target 2D fraction (eq. 7), write the packing folder. See docs/preparation.md.
 - ``rain``      -- numerics of the DEM rain and its LIGGGHTS run (liggghts_inputs/prepare_rain.in)
 - ``runner``    -- running a static LIGGGHTS script (library binding or executable)
 - ``output``    -- the files of a packing folder
-- ``driver``    -- prepare_packing(): the whole stage, with reuse and atomic writing
+- ``driver``    -- prepare_packing(): the whole stage, with reuse and atomic writing;
+  find_prepared() / load_prepared(): open an existing packing folder
 - ``cli``       -- ``heleshaw prepare CASE [--out DIR]``
 """
 
-from coupling.prepare.driver import PreparedPacking, load_prepared, prepare_packing
+from coupling.prepare.driver import PreparedPacking, find_prepared, load_prepared, prepare_packing
 from coupling.prepare.params import CellParams, PackingParams, load_case
 
-__all__ = ["CellParams", "PackingParams", "PreparedPacking", "load_case", "load_prepared",
-           "prepare_packing"]
+__all__ = ["CellParams", "PackingParams", "PreparedPacking", "find_prepared", "load_case",
+           "load_prepared", "prepare_packing"]

@@ -173,6 +173,14 @@ def _load(folder: Path, summary: dict[str, Any], reused: bool) -> PreparedPackin
                            summary=summary, reused=reused)
 
 
+def find_prepared(cell: CellParams, packing: PackingParams, folder: str | Path) -> PreparedPacking | None:
+    """The packing in ``folder`` if it is complete and was made for these parameters (same
+    parameters' hash), else None; makes nothing (e.g. for ranks that cannot run the rain)."""
+    folder = Path(folder)
+    summary = _complete(folder, params_hash(cell, packing))
+    return None if summary is None else _load(folder, summary, reused=True)
+
+
 def load_prepared(folder: str | Path) -> PreparedPacking:
     """Open an existing packing folder (written by :func:`prepare_packing`) without checking
     its parameters; a missing or incomplete folder is a UserError."""
@@ -202,7 +210,8 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
 
     Returns
     -------
-    PreparedPacking; its ``data_file`` is what the injection stage reads with ``read_data``.
+    PreparedPacking; the run starts from its ``x_m, y_m, r_m`` (it writes a data file of its
+    own); ``data_file`` (packing.data) is for LIGGGHTS scripts of one's own (``read_data``).
     """
     say = log or (lambda _msg: None)
     if not isinstance(nprocs, int) or nprocs < 1:
@@ -220,10 +229,10 @@ def prepare_packing(cell: CellParams, packing: PackingParams, folder: str | Path
     folder = Path(folder)
     want = params_hash(cell, packing)
     if not force:
-        summary = _complete(folder, want)
-        if summary is not None:
+        found = find_prepared(cell, packing, folder)
+        if found is not None:
             say(f"prepare: reusing {folder} (parameters' hash {want})")
-            return _load(folder, summary, reused=True)
+            return found
 
     if folder.exists() and (not folder.is_dir() or
                             (any(folder.iterdir()) and not (folder / output.SUMMARY_FILE).is_file())):

@@ -11,7 +11,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from coupling.prepare.rain import write_sphere_data
+from coupling.engine.datafile import write_data
 
 DATA_FILE = "packing.data"
 NPZ_FILE = "packing.npz"
@@ -29,9 +29,9 @@ def write_packing_files(folder: Path, x_m: np.ndarray, y_m: np.ndarray, r_m: np.
     Coordinates are centred on the inlet (origin). The data file's box is the square
     [-half_width_m, half_width_m]^2, z in [-z_half_m, z_half_m] (2D: all z = 0).
     """
-    box = (-half_width_m, half_width_m, -half_width_m, half_width_m, -z_half_m, z_half_m)
-    write_sphere_data(folder / DATA_FILE, x_m, y_m, 2.0 * r_m, density, box,
-                      "heleshaw packing (atom_style sphere, dimension 2, SI units)")
+    write_data(folder / DATA_FILE, x_m, y_m, r_m, density,
+               box_m=(-half_width_m, half_width_m, -half_width_m, half_width_m), z_half_m=z_half_m,
+               atom_types=1, title="LIGGGHTS data file: heleshaw packing (atom_style sphere, dimension 2, SI units)")
     np.savez(folder / NPZ_FILE, x_m=x_m, y_m=y_m, r_m=r_m)
     np.savetxt(folder / CSV_FILE, np.column_stack([x_m, y_m, r_m]), delimiter=",",
                fmt="%.17g", header="x_m,y_m,r_m", comments="")

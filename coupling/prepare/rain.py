@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coupling.engine.datafile import write_data
 from coupling.errors import NumericalError
 from coupling.prepare import kernels
 from coupling.prepare.params import G_M_S2, CellParams, GrainSizes, PackingParams
@@ -88,20 +89,6 @@ def fall_steps(fall_height_m: float, dt_s: float) -> int:
     return int(math.ceil(math.sqrt(2.0 * max(fall_height_m, 0.0) / G_M_S2) / dt_s)) + 1
 
 
-def write_sphere_data(path: Path, x: np.ndarray, y: np.ndarray, d: np.ndarray, density: float,
-                      box: tuple[float, float, float, float, float, float], title: str) -> None:
-    """A LIGGGHTS data file, atom_style sphere, one atom type: ``id type diameter density x y z``."""
-    n = x.size
-    xlo, xhi, ylo, yhi, zlo, zhi = box
-    header = (f"LIGGGHTS data file: {title}\n\n{n} atoms\n1 atom types\n\n"
-              f"{xlo!r} {xhi!r} xlo xhi\n{ylo!r} {yhi!r} ylo yhi\n{zlo!r} {zhi!r} zlo zhi\n\n"
-              f"Atoms\n\n")
-    table = np.column_stack([np.arange(1, n + 1), np.ones(n), d, np.full(n, density), x, y, np.zeros(n)])
-    with open(path, "w") as fh:
-        fh.write(header)
-        np.savetxt(fh, table, fmt=["%d", "%d", "%.17g", "%.17g", "%.17g", "%.17g", "%.1f"])
-
-
 def read_dump(path: Path) -> dict[str, np.ndarray]:
     """A text dump written by ``write_dump ... custom`` (one snapshot), columns by name."""
     with open(path) as fh:
@@ -139,8 +126,9 @@ def rain(cell: CellParams, packing: PackingParams, sizes: GrainSizes, workdir: P
     min_steps = fall_steps(top - num.fill_height_m, num.dt_s)
     num = dataclasses.replace(num, min_steps=min_steps,
                               max_steps=max(num.max_steps, min_steps + num.check_every))
-    box = (0.0, num.width_m, 0.0, top, -0.5 * sizes.d_max_m, 0.5 * sizes.d_max_m)
-    write_sphere_data(workdir / "cloud.data", x, y, d, cell.density_2d, box, "rain cloud")
+    # one atom type: prepare_rain.in gives its per-type properties for one
+    write_data(workdir / "cloud.data", x, y, 0.5 * d, cell.density_2d, box_m=(0.0, num.width_m, 0.0, top),
+               z_half_m=0.5 * sizes.d_max_m, atom_types=1, title="LIGGGHTS data file: rain cloud")
     variables = {
         "data_in": "cloud.data", "dump_out": "pile.dump",
         "kn": num.kn_n_m, "gamman": num.gamman_per_s, "dt": num.dt_s, "gravity": G_M_S2,

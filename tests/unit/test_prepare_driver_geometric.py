@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
+import pickle
 
 import numpy as np
 import pytest
 
 from coupling.errors import UserError
 from coupling.prepare import kernels
-from coupling.prepare.driver import load_prepared, prepare_packing
+from coupling.prepare.driver import find_prepared, load_prepared, prepare_packing
 from coupling.prepare.params import CellParams, PackingParams
 
 CELL = CellParams(r_in_m=3e-3, r_out_m=0.02, gap_m=1e-3)
@@ -33,9 +34,26 @@ def test_geometric_packing_folder(tmp_path):
     assert prepare_packing(CELL, pk, tmp_path / "pk", log=None).reused
     opened = load_prepared(tmp_path / "pk")
     assert np.array_equal(opened.r_m, res.r_m) and opened.summary == res.summary
+    # up to date for these parameters only; what the run broadcasts to its ranks pickles whole
+    found = find_prepared(CELL, pk, tmp_path / "pk")
+    assert found is not None and found.reused and np.array_equal(found.x_m, res.x_m)
+    assert find_prepared(CELL, PackingParams(method="geometric", seed=6, target_fraction_2d=0.72),
+                         tmp_path / "pk") is None
+    assert find_prepared(CELL, pk, tmp_path / "nothing") is None
+    back = pickle.loads(pickle.dumps(found))
+    assert back.folder == found.folder and back.summary == found.summary
+    assert all(np.array_equal(getattr(back, k), getattr(found, k)) for k in ("x_m", "y_m", "r_m"))
+    # packing.data: one atom type, the grains of packing.npz read back exactly (repr)
+    text = (tmp_path / "pk" / "packing.data").read_text().splitlines()
+    assert "1 atom types" in text and "Velocities" not in text
+    rows = np.array([ln.split() for ln in text[text.index("Atoms") + 2:]], dtype=float)
+    assert np.array_equal(rows[:, 1], np.ones(res.r_m.size))
+    assert np.array_equal(rows[:, 2], 2 * res.r_m) and np.array_equal(rows[:, 4], res.x_m)
+    assert np.array_equal(rows[:, 5], res.y_m) and np.all(rows[:, 3] == CELL.density_2d)
     (tmp_path / "pk" / "packing.data").unlink()
     with pytest.raises(UserError, match="missing: packing.data"):
         load_prepared(tmp_path / "pk")
+    assert find_prepared(CELL, pk, tmp_path / "pk") is None
 
 
 def test_existing_foreign_folder_is_never_replaced(tmp_path):
