@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from coupling.grid import CellGrid
 
@@ -33,7 +34,7 @@ __all__ = ["disc_cell_overlaps", "disc_cell_areas", "domain_area_fraction", "Bou
            "StencilOverlaps", "interpolate_cell_field"]
 
 
-def _half_segment(t: np.ndarray, r: np.ndarray) -> np.ndarray:
+def _half_segment(t: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
     """H(t) = int_0^t sqrt(r^2 - s^2) ds for |t| <= r: half the disc area with 0 <= X <= t.
 
     Written with (r - t)(r + t) and atan2 rather than r^2 - t^2 and arcsin(t/r): near t = +-r
@@ -43,7 +44,7 @@ def _half_segment(t: np.ndarray, r: np.ndarray) -> np.ndarray:
     return 0.5 * (t * s + r * r * np.arctan2(t, s))
 
 
-def _stencil_overlaps(ex: np.ndarray, ey: np.ndarray, r: np.ndarray) -> np.ndarray:
+def _stencil_overlaps(ex: NDArray[np.float64], ey: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
     """Overlap areas of discs with the cells of a (k x k) stencil.
 
     ``ex``, ``ey``: shape (N, k+1), stencil edge coordinates RELATIVE to the disc centres,
@@ -104,12 +105,12 @@ class StencilOverlaps:
     drop); ``areas``: (m, k, k) overlap areas [m^2].
     """
 
-    grains: np.ndarray
-    cells: np.ndarray
-    areas: np.ndarray
+    grains: NDArray[np.int64]
+    cells: NDArray[np.int64]
+    areas: NDArray[np.float64]
 
 
-def disc_cell_overlaps(grid: CellGrid, x_m: np.ndarray, y_m: np.ndarray, r_m: np.ndarray,
+def disc_cell_overlaps(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike,
                        chunk: int = 32768) -> list[StencilOverlaps]:
     """Exact overlap areas [m^2] between discs and the grid cells they touch.
 
@@ -162,7 +163,7 @@ def disc_cell_overlaps(grid: CellGrid, x_m: np.ndarray, y_m: np.ndarray, r_m: np
 
 
 @functools.lru_cache(maxsize=8)
-def domain_area_fraction(grid: CellGrid) -> np.ndarray:
+def domain_area_fraction(grid: CellGrid) -> NDArray[np.float64]:
     """Fraction of each cell's area inside the annulus r_in <= r <= r_out, shape grid.shape.
 
     Exact (disc/cell overlaps of the two circles). The solid fraction of a cell cut by a circle
@@ -190,12 +191,12 @@ class CutFaces:
     ``axis`` 0 for x faces, 1 for y faces, ``sign`` +1 when the neighbour lies at +x (+y).
     """
 
-    cell: np.ndarray
-    other: np.ndarray
-    unknown: np.ndarray
-    theta: np.ndarray
-    axis: np.ndarray
-    sign: np.ndarray
+    cell: NDArray[np.int64]
+    other: NDArray[np.int64]
+    unknown: NDArray[np.int64]
+    theta: NDArray[np.float64]
+    axis: NDArray[np.int64]
+    sign: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -209,14 +210,14 @@ class BoundaryGeometry:
     """
 
     grid: CellGrid
-    active: np.ndarray
-    inlet: np.ndarray
-    outside: np.ndarray
-    unknown_of_cell: np.ndarray
-    cell_of_unknown: np.ndarray
-    faces_a: np.ndarray
-    faces_b: np.ndarray
-    faces_axis: np.ndarray
+    active: NDArray[np.bool_]
+    inlet: NDArray[np.bool_]
+    outside: NDArray[np.bool_]
+    unknown_of_cell: NDArray[np.int64]
+    cell_of_unknown: NDArray[np.int64]
+    faces_a: NDArray[np.int64]
+    faces_b: NDArray[np.int64]
+    faces_axis: NDArray[np.int64]
     inlet_faces: CutFaces
     rim_faces: CutFaces
 
@@ -225,7 +226,8 @@ class BoundaryGeometry:
         return int(self.cell_of_unknown.size)
 
 
-def _crossing_theta(xa, ya, axis, sign, R, h):
+def _crossing_theta(xa: NDArray[np.float64], ya: NDArray[np.float64], axis: NDArray[np.int64],
+                    sign: NDArray[np.float64], R: float, h: float) -> NDArray[np.float64]:
     """Fraction of h from centre (xa, ya) to the circle |p| = R along +-x or +-y."""
     along = np.where(axis == 0, xa, ya)
     across = np.where(axis == 0, ya, xa)
@@ -237,7 +239,8 @@ def _crossing_theta(xa, ya, axis, sign, R, h):
     return np.where(ok1, t1, t2)
 
 
-def _cut_faces(grid, active, target, R, unknown_of_cell, min_theta):
+def _cut_faces(grid: CellGrid, active: NDArray[np.bool_], target: NDArray[np.bool_], R: float,
+               unknown_of_cell: NDArray[np.int64], min_theta: float) -> CutFaces:
     n = grid.n
     xc = grid.xc
     J, I = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
@@ -294,7 +297,7 @@ def boundary_geometry(grid: CellGrid, min_cut_fraction: float = 1e-3) -> Boundar
                             rim_faces=rim_faces)
 
 
-def disc_cell_areas(grid: CellGrid, x_m, y_m, r_m) -> np.ndarray:
+def disc_cell_areas(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike) -> NDArray[np.float64]:
     """Sum over the discs of their exact overlap area with each cell [m^2], shape ``grid.shape``
     ([j, i]); the parts of discs beyond the grid are dropped."""
     n = grid.n
@@ -304,7 +307,7 @@ def disc_cell_areas(grid: CellGrid, x_m, y_m, r_m) -> np.ndarray:
     return out[:n * n].reshape(n, n)
 
 
-def interpolate_cell_field(grid: CellGrid, field, x_m, y_m) -> np.ndarray:
+def interpolate_cell_field(grid: CellGrid, field: ArrayLike, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
     """Bilinear interpolation of a cell-centred field (shape ``grid.shape``) at points (x, y) [m].
 
     Points beyond the outermost cell centres take the nearest edge values (clamped).

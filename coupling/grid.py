@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 
 @dataclass(frozen=True)
@@ -92,48 +93,48 @@ class CellGrid:
         return -self.half_width_m
 
     @property
-    def xc(self) -> np.ndarray:
+    def xc(self) -> NDArray[np.float64]:
         """Cell-centre x coordinates [m], shape (n,)."""
-        return self.x0_m + (np.arange(self.n) + 0.5) * self.h_m
+        return self.x0_m + (np.arange(self.n) + 0.5) * self.h_m  # type: ignore[return-value]  # stubs say floating[Any]
 
     @property
-    def yc(self) -> np.ndarray:
+    def yc(self) -> NDArray[np.float64]:
         """Cell-centre y coordinates [m], shape (n,)."""
         return self.xc
 
     @property
-    def edges(self) -> np.ndarray:
+    def edges(self) -> NDArray[np.float64]:
         """Cell edge coordinates [m], shape (n+1,), same in x and y."""
-        return self.x0_m + np.arange(self.n + 1) * self.h_m
+        return self.x0_m + np.arange(self.n + 1) * self.h_m  # type: ignore[return-value]  # as in xc
 
     @property
     def cell_area_m2(self) -> float:
         return self.h_m * self.h_m
 
-    def centres(self) -> tuple[np.ndarray, np.ndarray]:
+    def centres(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(X, Y) cell-centre coordinates [m], each shape (n, n), indexed [j, i]."""
         return np.meshgrid(self.xc, self.yc, indexing="xy")
 
-    def radius(self) -> np.ndarray:
+    def radius(self) -> NDArray[np.float64]:
         """Distance of each cell centre from the cell axis [m], shape (n, n)."""
         X, Y = self.centres()
         return np.hypot(X, Y)
 
     # --- masks by cell centre ------------------------------------------------------------
-    def inlet_mask(self) -> np.ndarray:
+    def inlet_mask(self) -> NDArray[np.bool_]:
         """Cells whose centre lies in the inlet hole (r < r_in)."""
         return self.radius() < self.r_in_m
 
-    def outside_mask(self) -> np.ndarray:
+    def outside_mask(self) -> NDArray[np.bool_]:
         """Cells whose centre lies beyond the rim (r > r_out): outside the cell."""
         return self.radius() > self.r_out_m
 
-    def active_mask(self) -> np.ndarray:
+    def active_mask(self) -> NDArray[np.bool_]:
         """Cells whose centre lies in the granular annulus r_in <= r <= r_out."""
         r = self.radius()
         return (r >= self.r_in_m) & (r <= self.r_out_m)
 
-    def cell_index(self, x_m: np.ndarray, y_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def cell_index(self, x_m: ArrayLike, y_m: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """(j, i) indices of the cells containing points (x, y); may fall outside [0, n)."""
         i = np.floor((np.asarray(x_m) - self.x0_m) / self.h_m).astype(np.int64)
         j = np.floor((np.asarray(y_m) - self.x0_m) / self.h_m).astype(np.int64)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -22,11 +23,11 @@ from coupling.measure import synthetic as S
 R_IN, R_OUT = 3e-3, 40e-3
 
 
-def _snap(p: S.Packing) -> dict:
+def _snap(p: S.Packing) -> dict[str, Any]:
     return dict(x_m=p.x_m, y_m=p.y_m, r_m=p.r_m, id=p.id, r_in_m=R_IN, r_out_m=R_OUT)
 
 
-def empty_study(ns=(1, 2, 3, 4, 6, 8), R=15e-3, seed=1):
+def empty_study(ns: Sequence[int] = (1, 2, 3, 4, 6, 8), R: float = 15e-3, seed: int = 1) -> list[dict[str, Any]]:
     p0 = S.lined_hole(S.random_packing(r_in_m=R_IN, r_out_m=R_OUT, seed=seed), radius_m=R_IN)
     q = S.lined_hole(p0, radius_m=R)
     exact = math.pi * (R ** 2 - R_IN ** 2)
@@ -41,7 +42,8 @@ def empty_study(ns=(1, 2, 3, 4, 6, 8), R=15e-3, seed=1):
     return out
 
 
-def fraction_study(hs=(1e-3, 0.5e-3, 0.25e-3, 0.125e-3), seed=1, R1=8e-3, R2=25e-3):
+def fraction_study(hs: Sequence[float] = (1e-3, 0.5e-3, 0.25e-3, 0.125e-3), seed: int = 1, R1: float = 8e-3,
+                   R2: float = 25e-3) -> tuple[list[dict[str, Any]], dict[str, float]]:
     p0 = S.random_packing(r_in_m=R_IN, r_out_m=R_OUT, seed=seed)
     q = S.compact_ring(p0, r_in_m=R_IN, hole_radius_m=R1, front_radius_m=R2)
     q = S.rim_pocket(q, r_out_m=R_OUT, depth_m=8e-3, half_angle_rad=0.4)
@@ -63,7 +65,8 @@ def fraction_study(hs=(1e-3, 0.5e-3, 0.25e-3, 0.125e-3), seed=1, R1=8e-3, R2=25e
     return vals, construction
 
 
-def smoothed_field_study(hs=(1e-3, 0.5e-3, 0.25e-3, 0.125e-3), sigma_m=1e-3, seed=1):
+def smoothed_field_study(hs: Sequence[float] = (1e-3, 0.5e-3, 0.25e-3, 0.125e-3), sigma_m: float = 1e-3,
+                         seed: int = 1) -> tuple[Sequence[float], list[float], list[float]]:
     """Max difference of the averaged solid fraction between rasters h and h/2 (the fine one
     averaged over the 2x2 pixels of each coarse pixel), inside r_in + 3 sigma < r < r_out - 3 sigma,
     and the observed order from successive differences."""

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
+from numpy.typing import NDArray
 
 from coupling.errors import NumericalError, UserError
 from coupling.grid import CellGrid
@@ -128,7 +129,8 @@ class Measurer:
             raise UserError(f"snapshot: id has {ids.size} entries for {n} grains")
         return ids.astype(np.int64)
 
-    def _displacement(self, x, y, ids) -> tuple[float, int]:
+    def _displacement(self, x: NDArray[np.float64], y: NDArray[np.float64],
+                      ids: NDArray[np.int64] | None) -> tuple[float, int]:
         """Largest displacement [m] of grains present in both states, and initial grains gone."""
         if ids is None or self._id0 is None:
             if x.size != self._x0.size:

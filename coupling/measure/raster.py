@@ -13,6 +13,7 @@ the raster.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from coupling.errors import NumericalError, UserError
@@ -24,7 +25,8 @@ from coupling.grid import CellGrid
 _CHUNK_PAIRS = 2_000_000
 
 
-def check_grains(x_m, y_m, r_m, *, what: str = "packing") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def check_grains(x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike, *, what: str = "packing"
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Validate grain arrays (same length, finite, radii > 0, not empty); return float64 copies."""
     x = np.asarray(x_m, dtype=np.float64).ravel()
     y = np.asarray(y_m, dtype=np.float64).ravel()
@@ -42,7 +44,8 @@ def check_grains(x_m, y_m, r_m, *, what: str = "packing") -> tuple[np.ndarray, n
     return x, y, r
 
 
-def check_covered(grid: CellGrid, x: np.ndarray, y: np.ndarray, r: np.ndarray, *, what: str = "packing") -> None:
+def check_covered(grid: CellGrid, x: NDArray[np.float64], y: NDArray[np.float64], r: NDArray[np.float64], *,
+                  what: str = "packing") -> None:
     """Refuse grains the grid does not cover (centre off the grid) or absurd radii.
 
     A grain whose centre is on the grid but that sticks out over its edge (possible only
@@ -61,7 +64,8 @@ def check_covered(grid: CellGrid, x: np.ndarray, y: np.ndarray, r: np.ndarray, *
                         f"{grid.r_out_m:.6g} m; the grid does not cover the cell at grain scale (units not metres?)")
 
 
-def _boxes(grid: CellGrid, x, y, reach):
+def _boxes(grid: CellGrid, x: NDArray[np.float64], y: NDArray[np.float64], reach: NDArray[np.float64]
+           ) -> tuple[NDArray[np.int64], NDArray[np.int64], int]:
     """Lower-left pixel index of each grain's box and the common box size K (pixels a side)."""
     h = grid.h_m
     i0 = np.floor((x - reach - grid.x0_m) / h).astype(np.int64)
@@ -72,7 +76,7 @@ def _boxes(grid: CellGrid, x, y, reach):
     return i0, j0, K
 
 
-def disc_coverage(grid: CellGrid, x_m, y_m, r_m) -> np.ndarray:
+def disc_coverage(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike) -> NDArray[np.float64]:
     """2D solid fraction per pixel: sum over discs of (disc area in pixel) / pixel area.
 
     The exact overlaps of ``coupling.geometry.disc_cell_areas``, the kernel the exchange
@@ -85,7 +89,7 @@ def disc_coverage(grid: CellGrid, x_m, y_m, r_m) -> np.ndarray:
     return disc_cell_areas(grid, x, y, r) / (grid.h_m * grid.h_m)
 
 
-def disc_blocked(grid: CellGrid, x_m, y_m, r_m, inflate_m: float) -> np.ndarray:
+def disc_blocked(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike, inflate_m: float) -> NDArray[np.bool_]:
     """Pixels whose centre lies within (r_m + inflate_m) of some grain centre (boolean, [j, i]).
 
     With ``inflate_m`` the probe radius, these are the pixels where a probe disc centred
@@ -110,7 +114,8 @@ def disc_blocked(grid: CellGrid, x_m, y_m, r_m, inflate_m: float) -> np.ndarray:
     return out.reshape(n, n)
 
 
-def smoothed_fraction(grid: CellGrid, fraction: np.ndarray, support: np.ndarray, sigma_m: float) -> np.ndarray:
+def smoothed_fraction(grid: CellGrid, fraction: NDArray[np.float64], support: NDArray[np.bool_],
+                      sigma_m: float) -> NDArray[np.float64]:
     """Locally averaged solid fraction: Gaussian (std ``sigma_m`` [m]) normalised on ``support``.
 
     rho_bar = G * (rho 1_support) / G * 1_support, so points near the inlet or the rim are

@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from coupling.errors import UserError
 from coupling.measure.params import MeasureParams
@@ -15,7 +16,7 @@ from coupling.measure.params import MeasureParams
 SERIES_UNITS = {"t_stable_s": "s", "t_breakthrough_s": "s", "t_front_at_rim_s": "s", "regime": "1"}
 
 
-def _time(t_s) -> np.ndarray:
+def _time(t_s: ArrayLike) -> NDArray[np.float64]:
     t = np.asarray(t_s, dtype=np.float64).ravel()
     if t.size == 0:
         raise UserError("time series is empty")
@@ -24,7 +25,7 @@ def _time(t_s) -> np.ndarray:
     return t
 
 
-def growth_stop_time(t_s, r_i_m, A_i_m2, params: MeasureParams) -> float:
+def growth_stop_time(t_s: ArrayLike, r_i_m: ArrayLike, A_i_m2: ArrayLike, params: MeasureParams) -> float:
     """Earliest time after which the empty structure no longer grows, NaN if not reached.
 
     At t_k the structure has stopped if, for every later sample, r_i exceeds r_i(t_k) by at
@@ -46,7 +47,7 @@ def growth_stop_time(t_s, r_i_m, A_i_m2, params: MeasureParams) -> float:
     return float(t[idx[0]]) if idx.size else float("nan")
 
 
-def first_time(t_s, flag) -> float:
+def first_time(t_s: ArrayLike, flag: ArrayLike) -> float:
     """First time at which ``flag`` is true, NaN if never."""
     t = _time(t_s)
     f = np.asarray(flag, dtype=bool).ravel()

@@ -12,21 +12,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True)
 class Packing:
     """Grains of a synthetic packing: centres x_m, y_m [m], radii r_m [m], ids (int64)."""
-    x_m: np.ndarray
-    y_m: np.ndarray
-    r_m: np.ndarray
-    id: np.ndarray
+    x_m: NDArray[np.float64]
+    y_m: NDArray[np.float64]
+    r_m: NDArray[np.float64]
+    id: NDArray[np.int64]
 
     def select(self, keep: np.ndarray) -> "Packing":
         return Packing(self.x_m[keep], self.y_m[keep], self.r_m[keep], self.id[keep])
 
-    def moved(self, x_m: np.ndarray, y_m: np.ndarray) -> "Packing":
+    def moved(self, x_m: ArrayLike, y_m: ArrayLike) -> "Packing":
         return Packing(np.asarray(x_m, float), np.asarray(y_m, float), self.r_m, self.id)
 
     @property
@@ -85,7 +86,7 @@ def random_packing(*, r_in_m: float = 3e-3, r_out_m: float = 40e-3, d_min_m: flo
     return Packing(x, y, r, np.arange(x.size, dtype=np.int64))
 
 
-def polar(p: Packing) -> tuple[np.ndarray, np.ndarray]:
+def polar(p: Packing) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return np.hypot(p.x_m, p.y_m), np.arctan2(p.y_m, p.x_m)
 
 
@@ -95,7 +96,7 @@ def carve_hole(p: Packing, radius_m: float) -> Packing:
     return p.select(rad - p.r_m >= radius_m)
 
 
-def _segment_distance(p: Packing, x0, y0, x1, y1) -> np.ndarray:
+def _segment_distance(p: Packing, x0: float, y0: float, x1: float, y1: float) -> NDArray[np.float64]:
     ax, ay = p.x_m - x0, p.y_m - y0
     bx, by = x1 - x0, y1 - y0
     t = np.clip((ax * bx + ay * by) / (bx * bx + by * by), 0.0, 1.0)

@@ -15,16 +15,20 @@ the 1/(2P) of the Q = P^2 unknowns), which a residual-only CG cannot express.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pyamg
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = ["CGResult", "build_hierarchy", "norm", "pcg", "vcycle"]
 
 
 class CGResult(NamedTuple):
-    x: np.ndarray
+    x: NDArray[np.float64]
     iterations: int
     converged: bool
     relative_residual: float
@@ -32,16 +36,16 @@ class CGResult(NamedTuple):
     error_pa: float
 
 
-def _dot(a, b):
+def _dot(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     return float(np.einsum("i,i->", a, b))
 
 
-def norm(a) -> float:
+def norm(a: NDArray[np.float64]) -> float:
     """Euclidean norm without BLAS (an einsum loop: no BLAS threads)."""
     return math.sqrt(_dot(a, a))
 
 
-def build_hierarchy(A):
+def build_hierarchy(A: sp.csr_matrix) -> pyamg.MultilevelSolver:
     """Smoothed-aggregation hierarchy for the SPD matrix A.
 
     ``weighting='local'`` bounds the spectral radius of D^-1 A locally instead of estimating
@@ -65,7 +69,7 @@ def build_hierarchy(A):
     return ml
 
 
-def vcycle(ml, lvl, x, b):
+def vcycle(ml: pyamg.MultilevelSolver, lvl: int, x: NDArray[np.float64], b: NDArray[np.float64]) -> None:
     """One V-cycle on level ``lvl`` of the pyamg hierarchy ``ml``, in place on x."""
     level = ml.levels[lvl]
     A = level.A
@@ -81,7 +85,8 @@ def vcycle(ml, lvl, x, b):
     level.postsmoother(A, x, b)
 
 
-def pcg(A, b, ml, rtol, maxiter, to_pa, step_tol_pa, first_tol_pa) -> CGResult:
+def pcg(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rtol: float, maxiter: int,
+        to_pa: NDArray[np.float64], step_tol_pa: float, first_tol_pa: float) -> CGResult:
     """CG on A x = b preconditioned by one symmetric V-cycle of ``ml``; x0 = 0.
 
     Stops when ||b - A x|| <= rtol ||b||, or when a CG step changes x by less than

@@ -30,9 +30,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
 
 from coupling.errors import NumericalError
 from coupling.grid import CellGrid
@@ -40,6 +42,11 @@ from coupling.geometry import boundary_geometry, domain_area_fraction, interpola
 from coupling.pressure.linalg import build_hierarchy, norm, pcg
 from coupling.pressure.params import GasParams, InvalidInputError, SolverParams
 from coupling.pressure.permeability import carman_kozeny
+
+if TYPE_CHECKING:
+    import pyamg
+
+    from coupling.geometry import CutFaces
 
 __all__ = ["PressureSolver", "SolveStats", "GasFlux"]
 
@@ -81,7 +88,7 @@ class SolveStats:
 
     kind: str = ""
     newton_iterations: int = 0
-    linear_iterations: list = field(default_factory=list)
+    linear_iterations: list[int] = field(default_factory=list)
     hierarchy_rebuilt: bool = False
     hierarchy_builds: int = 0
     max_update_pa: float = math.nan
@@ -120,7 +127,7 @@ class PressureSolver:
         Statistics of the last ``step``/``steady``.
     """
 
-    def __init__(self, grid: CellGrid, params: GasParams, solver_params: SolverParams | None = None):
+    def __init__(self, grid: CellGrid, params: GasParams, solver_params: SolverParams | None = None) -> None:
         if not isinstance(grid, CellGrid):
             raise InvalidInputError(f"grid must be a coupling.grid.CellGrid, got {type(grid).__name__}")
         if not isinstance(params, GasParams):
@@ -147,7 +154,7 @@ class PressureSolver:
         self._m = m
         self._frac = np.maximum(domain_area_fraction(grid), 0.5)
         # Cut faces that carry a Dirichlet value (the others are no-flux).
-        self._cuts = []
+        self._cuts: list[tuple[CutFaces, float]] = []
         if sp_.inlet == "pressure":
             self._cuts.append((geo.inlet_faces, params.p_inlet_pa))
         if sp_.rim == "open":
@@ -174,26 +181,26 @@ class PressureSolver:
         self._gather = np.argsort(slot)      # CSR position -> entry in (diag, ab, ba)
         self._slot_diag = slot[:m]
         # AMG state.
-        self._ml = None
-        self._ml_diag = None
+        self._ml: pyamg.MultilevelSolver | None = None
+        self._ml_diag: NDArray[np.float64] | None = None
         self._rebuild_next = True
         self._builds = 0
-        self._last_solid_fraction = None
-        self._last_phi = None
+        self._last_solid_fraction: NDArray[np.float64] | None = None
+        self._last_phi: NDArray[np.float64] | None = None
         # Last step's (input pressure, output pressure, dt) on the active cells, for the
         # extrapolated Newton start when the caller chains steps.
-        self._history = None
+        self._history: tuple[NDArray[np.float64], NDArray[np.float64], float] | None = None
 
     # ------------------------------------------------------------------ public API
-    def initial_pressure(self) -> np.ndarray:
+    def initial_pressure(self) -> NDArray[np.float64]:
         """P_atm everywhere except the inlet hole, which holds P_atm + overpressure [Pa]."""
         P = np.full(self.grid.shape, self.params.p_atm_pa)
         if self.solver_params.inlet == "pressure":
             P[self.geometry.inlet] = self.params.p_inlet_pa
         return P
 
-    def step(self, pressure_pa, solid_fraction_2d, ux, uy, dt_s, *,
-             solid_fraction_old_2d=None) -> np.ndarray:
+    def step(self, pressure_pa: ArrayLike, solid_fraction_2d: ArrayLike, ux: ArrayLike, uy: ArrayLike,
+             dt_s: float, *, solid_fraction_old_2d: ArrayLike | None = None) -> NDArray[np.float64]:
         """Advance the pressure over one implicit interval of ``dt_s`` seconds.
 
         Parameters
@@ -256,7 +263,8 @@ class PressureSolver:
         self._last_solid_fraction = None
         self._last_phi = None
 
-    def steady(self, solid_fraction_2d, *, pressure_guess_pa=None) -> np.ndarray:
+    def steady(self, solid_fraction_2d: ArrayLike, *,
+               pressure_guess_pa: ArrayLike | None = None) -> NDArray[np.float64]:
         """Steady pressure [Pa] on a frozen layer: div(P kappa/mu grad P) = 0 (no solid motion).
 
         Linear in Q = P^2 (the Kirchhoff form); solved by CG+AMG to ``tol_pa``.
@@ -273,7 +281,8 @@ class PressureSolver:
         self._last_solid_fraction = rho.copy()
         return P
 
-    def boundary_fluxes(self, pressure_pa, solid_fraction_2d, ux=None, uy=None) -> GasFlux:
+    def boundary_fluxes(self, pressure_pa: ArrayLike, solid_fraction_2d: ArrayLike, ux: ArrayLike | None = None,
+                        uy: ArrayLike | None = None) -> GasFlux:
         """Gas flow in through the inlet and out through the rim for a pressure field.
 
         Volume at P_atm [m^3/s] and mass [kg/s]; includes the gas carried by the solid when
@@ -287,13 +296,13 @@ class PressureSolver:
         phi, kappa = self._coefficients(rho)
         return self._fluxes(P, phi, kappa, ux, uy)
 
-    def pressure_at(self, pressure_pa, x_m, y_m) -> np.ndarray:
+    def pressure_at(self, pressure_pa: ArrayLike, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
         """Pressure [Pa] interpolated (bilinear) at points (x, y) [m]."""
         return interpolate_cell_field(self.grid, self._check_pressure(pressure_pa),
                                       np.atleast_1d(np.asarray(x_m, float)),
                                       np.atleast_1d(np.asarray(y_m, float)))
 
-    def pressure_at_radius(self, pressure_pa, r_m: float, angle_rad: float | None = None,
+    def pressure_at_radius(self, pressure_pa: ArrayLike, r_m: float, angle_rad: float | None = None,
                            n_angles: int = 256) -> float:
         """Pressure [Pa] at radius ``r_m``: at one angle (a point sensor) or, if ``angle_rad``
         is None, averaged over ``n_angles`` points of the circle.
@@ -309,7 +318,7 @@ class PressureSolver:
             a = np.array([float(angle_rad)])
         return float(np.mean(self.pressure_at(pressure_pa, r_m * np.cos(a), r_m * np.sin(a))))
 
-    def gas_content_m3(self, pressure_pa, solid_fraction_2d) -> float:
+    def gas_content_m3(self, pressure_pa: ArrayLike, solid_fraction_2d: ArrayLike) -> float:
         """Gas in the active cells as volume at P_atm [m^3]: sum phi P h^2 d / P_atm."""
         P = self._check_pressure(pressure_pa)
         rho = self._check_solid_fraction("solid_fraction_2d", solid_fraction_2d)
@@ -319,7 +328,7 @@ class PressureSolver:
                      * self.params.gap_m / self.params.p_atm_pa)
 
     # ------------------------------------------------------------------ validation
-    def _check_field(self, name, a):
+    def _check_field(self, name: str, a: ArrayLike) -> NDArray[np.float64]:
         a = np.asarray(a, dtype=float)
         if a.shape != self.grid.shape:
             raise InvalidInputError(f"{name} must have the grid's shape {self.grid.shape}, got {a.shape}")
@@ -328,7 +337,7 @@ class PressureSolver:
             raise InvalidInputError(f"{name} must be finite: cell (j={j}, i={i}) holds {a[j, i]!r}")
         return a
 
-    def _check_pressure(self, p):
+    def _check_pressure(self, p: ArrayLike) -> NDArray[np.float64]:
         p = self._check_field("pressure_pa", p)
         if p.min() <= 0:
             j, i = np.unravel_index(int(np.argmin(p)), p.shape)
@@ -336,7 +345,7 @@ class PressureSolver:
                 f"pressure_pa must be ABSOLUTE and > 0 Pa: cell (j={j}, i={i}) holds {p[j, i]!r}")
         return p
 
-    def _check_solid_fraction(self, name, rho):
+    def _check_solid_fraction(self, name: str, rho: ArrayLike) -> NDArray[np.float64]:
         rho = self._check_field(name, rho)
         lo, hi = rho.min(), rho.max()
         if lo < 0:
@@ -349,11 +358,11 @@ class PressureSolver:
                 f"{self.solver_params.max_solid_fraction_2d} (discs overlap too deeply, or the deposit is wrong)")
         return rho
 
-    def _check_velocity(self, name, u):
+    def _check_velocity(self, name: str, u: ArrayLike) -> NDArray[np.float64]:
         return self._check_field(name, u)
 
     # ------------------------------------------------------------------ discretisation
-    def _coefficients(self, rho2d):
+    def _coefficients(self, rho2d: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Porosity and permeability [m^2] per cell (full grid) from the 2D solid fraction."""
         # Solid fraction of the bed part of the cell (cells cut by a circle), capped at
         # max_solid_fraction_2d so that a field that is NOT zero in the hole part of a cut cell
@@ -363,7 +372,8 @@ class PressureSolver:
         kappa = carman_kozeny(rho3, self.params.bead_radius_m, self.params.rho_min_3d)
         return phi, kappa
 
-    def _diffusion(self, kappa):
+    def _diffusion(self, kappa: NDArray[np.float64]
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], list[NDArray[np.float64]]]:
         """CSR data of K, the vector g of boundary terms, and per-cut-face transmissibilities."""
         geo = self.geometry
         mu = self.params.viscosity_pa_s
@@ -388,11 +398,13 @@ class PressureSolver:
             cut_T.append(Tb)
         return self._assemble(diag, -T, -T), g, cut_T
 
-    def _assemble(self, diag, ab, ba):
+    def _assemble(self, diag: NDArray[np.float64], ab: NDArray[np.float64],
+                  ba: NDArray[np.float64]) -> NDArray[np.float64]:
         """CSR data from the diagonal and the (a, b) and (b, a) entries of the interior faces."""
         return np.concatenate((diag, ab, ba))[self._gather]
 
-    def _face_sum(self, xa, xb, ya, yb):
+    def _face_sum(self, xa: NDArray[np.float64], xb: NDArray[np.float64], ya: NDArray[np.float64],
+                  yb: NDArray[np.float64]) -> NDArray[np.float64]:
         """Per active cell: sum of x-face values where it is the left cell (xa) or the right
         cell (xb), and likewise for y faces; arrays of face shape (n, n-1) and (n-1, n)."""
         n = self.grid.n
@@ -403,10 +415,12 @@ class PressureSolver:
         d[1:, :] += yb
         return d.ravel()[self.geometry.cell_of_unknown]
 
-    def _matrix(self, data):
+    def _matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
         return sp.csr_matrix((data, self._indices, self._indptr), shape=(self._m, self._m))
 
-    def _advection(self, phi, ux, uy):
+    def _advection(self, phi: NDArray[np.float64], ux: NDArray[np.float64], uy: NDArray[np.float64]
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                              list[tuple[NDArray[np.float64], NDArray[np.float64]]]]:
         """Upwind advection of phi P by the solid velocity, as an operator on the unknowns.
 
         Returns (data, c, cut): CSR data of C in the shared pattern and the constant vector c
@@ -441,10 +455,10 @@ class PressureSolver:
             cut.append((coef, const))
         return self._assemble(diag, -bwd, -fwd), c, cut
 
-    def _full(self, P_act):
+    def _full(self, P_act: NDArray[np.float64]) -> NDArray[np.float64]:
         """Full-grid pressure: active values, boundary pressure in inactive cells."""
         geo = self.geometry
-        P = np.empty(self.grid.n * self.grid.n)
+        P: NDArray[np.float64] = np.empty(self.grid.n * self.grid.n)
         P[geo.cell_of_unknown] = P_act
         p_in = self.params.p_inlet_pa
         p_out = self.params.p_atm_pa
@@ -457,7 +471,9 @@ class PressureSolver:
         P[geo.outside] = p_out
         return P
 
-    def _fluxes(self, Pfull, phi, kappa, ux, uy, cut_T=None, cut_adv=None) -> GasFlux:
+    def _fluxes(self, Pfull: NDArray[np.float64], phi: NDArray[np.float64], kappa: NDArray[np.float64],
+                ux: NDArray[np.float64], uy: NDArray[np.float64], cut_T: list[NDArray[np.float64]] | None = None,
+                cut_adv: list[tuple[NDArray[np.float64], NDArray[np.float64]]] | None = None) -> GasFlux:
         geo = self.geometry
         if cut_T is None:
             cut_T = self._diffusion(kappa)[2]
@@ -480,7 +496,8 @@ class PressureSolver:
         return GasFlux(inlet_m3_s=inlet, rim_m3_s=rim, inlet_kg_s=inlet * rho_air, rim_kg_s=rim * rho_air)
 
     # ------------------------------------------------------------------ linear algebra
-    def _linear_solve(self, J, b, stats, to_pa):
+    def _linear_solve(self, J: sp.csr_matrix, b: NDArray[np.float64], stats: SolveStats,
+                      to_pa: NDArray[np.float64]) -> tuple[NDArray[np.float64], int, bool, float]:
         """Solve J x = b (x a correction of Q = P^2); ``to_pa`` converts x to Pa (1/(2P)).
 
         Returns (x, iterations, tiny, error estimate [Pa]): ``tiny`` when the first CG iterate
@@ -529,7 +546,9 @@ class PressureSolver:
         raise AssertionError("unreachable")
 
     # ------------------------------------------------------------------ Newton
-    def _newton(self, P_start_full, rho_new, rho_old, ux, uy, dt, kind, t0, guess=None):
+    def _newton(self, P_start_full: NDArray[np.float64], rho_new: NDArray[np.float64], rho_old: NDArray[np.float64],
+                ux: NDArray[np.float64], uy: NDArray[np.float64], dt: float | None, kind: str, t0: float,
+                guess: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         sp_ = self.solver_params
         prm = self.params
         geo = self.geometry
@@ -568,7 +587,7 @@ class PressureSolver:
         Q = P * P
         scale = (norm(g) + norm(store_old) + norm(mcoef * P)) or 1.0
 
-        def residual(Qv, Pv):
+        def residual(Qv: NDArray[np.float64], Pv: NDArray[np.float64]) -> NDArray[np.float64]:
             R = K @ Qv - g
             if dt is not None:
                 R += mcoef * Pv - store_old
