@@ -72,6 +72,8 @@ MID = {"injection.duration_s": 0.04, "output.snapshot_every_s": 0.005, "output.v
        "output.figures": False, "numerics.overlap_pressure": False}
 # eq. 7 as 0.78 = (1 - 0.032) x 0.8064 (close_packed_deviation gives 0.7806)
 EQ7 = {"close_packed_deviation": None, "shrink": True, "target_fraction_2d": 0.78}
+SLOW_FILL = {"injection.initial_stress": "filling", "injection.fill_s": 0.25, "injection.fill_ramp_s": 0.2,
+             "numerics.relax_s": 0.3, "numerics.relax_until": "rest"}
 MID_PACKING = {"close_packed_deviation": 0.032, "shrink": True}   # what the mid-scale runs were run with
 RUNS = [
     Run("S0_fix1", "defaults (stress-free, 2D fraction 0.75, column V_a)", 2000, PAPER_PREP, {**SCREEN}),
@@ -110,6 +112,22 @@ RUNS = [
         NOSHRINK, {**LONG, **FILL, "numerics.relax_s": 0.25, "numerics.relax_until": "rest", "injection.duration_s": 0.08}),
     Run("N2R20_noshrink_fill_rest20_2k", "relaxed to rest with 20 ms without a grain leaving the rim (2 ms in N2R)", 2000,
         NOSHRINK, {**LONG, **FILL, "numerics.relax_s": 0.3, "numerics.relax_until": "rest", "injection.duration_s": 0.05}),
+    # the filling made quasi-static (bench/diag_filling.py: the 30 ms ramp locks in 1.9x the
+    # Janssen stress, a 0.2 s ramp 1.3x): does the weaker layer open a larger cavity?
+    Run("Q2_slowfill_2k", "filling with a 0.2 s gravity ramp (0.03 s before), relaxed to rest", 2000, NOSHRINK,
+        {**LONG, **SLOW_FILL, "injection.duration_s": 0.08}),
+    Run("Q3_slowfill_3k", "the same at 3 kPa, to breakthrough", 3000, NOSHRINK,
+        {**LONG, **SLOW_FILL, "injection.duration_s": 0.3}),
+    # P1 (first grain motion, experiment 0.20 kPa) with the slow filling: from the same kept
+    # valve state as Q2/Q3 (no grain leaves the rim after the valve), 30 ms each
+    *[Run(f"P1_{p}", f"P1 bracket: {p} Pa, slow filling", float(p), NOSHRINK,
+          {**LONG, **SLOW_FILL, "injection.duration_s": 0.03}) for p in (150, 250, 350)],
+    # the same question in the 0.15 m cell, at the full-scale 2 kPa's rim gradient (667 Pa)
+    Run("W1_mid_fill03_667", "0.15 m cell, shipped filling (30 ms ramp), relaxed to rest", 667, NOSHRINK,
+        {**MID, **FILL, "numerics.relax_s": 0.3, "numerics.relax_until": "rest", "injection.duration_s": 0.06},
+        MIDCELL),
+    Run("W2_mid_fill20_667", "0.15 m cell, filling with a 0.2 s ramp, relaxed to rest", 667, NOSHRINK,
+        {**MID, **SLOW_FILL, "injection.duration_s": 0.06}, MIDCELL),
     # convergence of the filling reading, in a 0.15 m cell (17 322 grains; 1 kPa): eq. 7
     # (close_packed_deviation 0.032), filling, relax 50 ms, with kn x 5, h / 2
     Run("M1_mid_fill_kn1", "0.15 m cell, eq. 7 (0.032) + filling, reference", 1000, MID_PACKING, {**MID}, MIDCELL),

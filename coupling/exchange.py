@@ -38,7 +38,10 @@ Grid to grains (``drag_forces``)
 
 from __future__ import annotations
 
+from typing import Iterable
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from coupling.grid import CellGrid
 from coupling.geometry import interpolate_cell_field as _interpolate
@@ -52,6 +55,8 @@ __all__ = ["grain_overlaps", "deposit", "deposit_sums", "fields_from_sums", "dra
            "RHO_MIN_2D"]
 
 #: rho_min (3D) = 0.25 (paper IV.A) expressed as a 2D fraction: 0.25 / (2/3).
+#: Smallest 2D solid fraction a cell's drag divides by (``drag_forces`` with no cutoff).
+RHO_FLOOR_2D = 1e-3
 
 
 def _check_grid(grid: CellGrid) -> None:
@@ -59,7 +64,8 @@ def _check_grid(grid: CellGrid) -> None:
         raise InvalidInputError(f"grid must be a coupling.grid.CellGrid, got {type(grid).__name__}")
 
 
-def _grain_arrays(names_values, n_expected=None):
+def _grain_arrays(names_values: Iterable[tuple[str, ArrayLike]],
+                  n_expected: int | None = None) -> list[NDArray[np.float64]]:
     out = []
     for name, v in names_values:
         a = np.asarray(v, dtype=float)
@@ -76,7 +82,7 @@ def _grain_arrays(names_values, n_expected=None):
     return out
 
 
-def _check_field(name: str, field, grid: CellGrid, nonnegative: bool = False) -> np.ndarray:
+def _check_field(name: str, field: ArrayLike, grid: CellGrid, nonnegative: bool = False) -> NDArray[np.float64]:
     a = np.asarray(field, dtype=float)
     if a.shape != grid.shape:
         raise InvalidInputError(f"{name} must have the grid's shape {grid.shape}, got {a.shape}")
@@ -89,7 +95,7 @@ def _check_field(name: str, field, grid: CellGrid, nonnegative: bool = False) ->
     return a
 
 
-def grain_overlaps(grid: CellGrid, x_m, y_m, r_m) -> list[StencilOverlaps]:
+def grain_overlaps(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike) -> list[StencilOverlaps]:
     """Exact disc/cell overlaps of the grains (reusable by ``deposit`` and ``drag_forces``).
 
     Positions and radii [m]; radii must be > 0. Compute once per coupling interval and pass
@@ -103,7 +109,9 @@ def grain_overlaps(grid: CellGrid, x_m, y_m, r_m) -> list[StencilOverlaps]:
     return disc_cell_overlaps(grid, x, y, r)
 
 
-def deposit_sums(grid: CellGrid, x_m, y_m, r_m, vx_m_s, vy_m_s, *, overlaps=None):
+def deposit_sums(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike, vx_m_s: ArrayLike,
+                 vy_m_s: ArrayLike, *, overlaps: list[StencilOverlaps] | None = None
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Per-cell sums (solid area [m^2], area * vx, area * vy [m^3/s]), flattened, shape (n*n,).
 
     These are the quantities to sum across MPI ranks; ``fields_from_sums`` turns the totals
@@ -124,7 +132,8 @@ def deposit_sums(grid: CellGrid, x_m, y_m, r_m, vx_m_s, vy_m_s, *, overlaps=None
     return area[:-1], ax[:-1], ay[:-1]
 
 
-def fields_from_sums(grid: CellGrid, area_m2, area_vx, area_vy):
+def fields_from_sums(grid: CellGrid, area_m2: ArrayLike, area_vx: ArrayLike, area_vy: ArrayLike
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """(solid_fraction_2d, ux_m_s, uy_m_s), each grid.shape, from the summed cell areas."""
     area = np.asarray(area_m2, dtype=float).reshape(grid.shape)
     has = area > 0
@@ -135,7 +144,9 @@ def fields_from_sums(grid: CellGrid, area_m2, area_vx, area_vy):
     return area / grid.cell_area_m2, ux, uy
 
 
-def deposit(grid: CellGrid, x_m, y_m, r_m, vx_m_s, vy_m_s, *, overlaps=None):
+def deposit(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike, vx_m_s: ArrayLike,
+            vy_m_s: ArrayLike, *, overlaps: list[StencilOverlaps] | None = None
+            ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Grains -> grid: 2D solid fraction and solid velocity per cell.
 
     Parameters
@@ -160,7 +171,7 @@ def deposit(grid: CellGrid, x_m, y_m, r_m, vx_m_s, vy_m_s, *, overlaps=None):
     return fields_from_sums(grid, *sums)
 
 
-def effective_solid_fraction(grid: CellGrid, solid_fraction_2d: np.ndarray) -> np.ndarray:
+def effective_solid_fraction(grid: CellGrid, solid_fraction_2d: ArrayLike) -> NDArray[np.float64]:
     """2D solid fraction of the part of each cell inside the annulus r_in <= r <= r_out.
 
     ``rho_2d / max(f, 1/2)`` with ``f`` the cell's area fraction inside the annulus: a cell
@@ -171,7 +182,8 @@ def effective_solid_fraction(grid: CellGrid, solid_fraction_2d: np.ndarray) -> n
     return np.asarray(solid_fraction_2d, dtype=float) / np.maximum(domain_area_fraction(grid), 0.5)
 
 
-def cell_pressure_gradient(grid: CellGrid, pressure_pa, min_cut_fraction: float = 1e-3):
+def cell_pressure_gradient(grid: CellGrid, pressure_pa: ArrayLike,
+                           min_cut_fraction: float = 1e-3) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(dP/dx, dP/dy) [Pa/m] per cell, each grid.shape.
 
     On each axis the cell gradient combines the two face gradients g_-, g_+ with the
@@ -212,8 +224,9 @@ def cell_pressure_gradient(grid: CellGrid, pressure_pa, min_cut_fraction: float 
     return gx, gy
 
 
-def drag_forces(grid: CellGrid, pressure_pa, solid_fraction_2d, x_m, y_m, r_m, gap_m,
-                rho_min_2d: float = RHO_MIN_2D, *, overlaps=None):
+def drag_forces(grid: CellGrid, pressure_pa: ArrayLike, solid_fraction_2d: ArrayLike, x_m: ArrayLike,
+                y_m: ArrayLike, r_m: ArrayLike, gap_m: float, rho_min_2d: float = RHO_MIN_2D, *,
+                overlaps: list[StencilOverlaps] | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Grid -> grains: drag -grad P / n on every grain [N] (paper eq. 4).
 
     Parameters
@@ -229,7 +242,8 @@ def drag_forces(grid: CellGrid, pressure_pa, solid_fraction_2d, x_m, y_m, r_m, g
     gap_m : float
         Plate gap d [m].
     rho_min_2d : float
-        Cutoff of the 2D solid fraction in the volume a grain stands for (0.375 = 0.25 / (2/3)).
+        Cutoff of the 2D solid fraction in the volume a grain stands for (0.375 = 0.25 / (2/3));
+        0: none, eq. 4 as the paper writes it (its cutoff is on the permeability only).
     overlaps : optional
         ``exchange.grain_overlaps`` of the same grains.
 
@@ -241,12 +255,15 @@ def drag_forces(grid: CellGrid, pressure_pa, solid_fraction_2d, x_m, y_m, r_m, g
     _check_grid(grid)
     if not (np.isfinite(gap_m) and gap_m > 0):
         raise InvalidInputError(f"gap_m must be a positive finite number of metres, got {gap_m!r}")
-    if not (np.isfinite(rho_min_2d) and 0 < rho_min_2d < 1.5):
-        raise InvalidInputError(f"rho_min_2d must lie in (0, 1.5), got {rho_min_2d!r}")
+    if not (np.isfinite(rho_min_2d) and 0 <= rho_min_2d < 1.5):
+        raise InvalidInputError(f"rho_min_2d must lie in [0, 1.5), got {rho_min_2d!r}")
     rho = _check_field("solid_fraction_2d", solid_fraction_2d, grid, nonnegative=True)
     ov = _overlaps_of(grid, x_m, y_m, r_m, overlaps)
     gx, gy = cell_pressure_gradient(grid, pressure_pa)
-    w = 1.0 / np.maximum(effective_solid_fraction(grid, rho), rho_min_2d)
+    # rho_min_2d = 0: eq. 4 as written. The floor only keeps a cell whose solid is round-off
+    # (a disc edge grazing its corner: areas ~1e-18 h^2) from handing its whole pressure
+    # force to that sliver; a cell's grains never take more than the cell's force.
+    w = 1.0 / np.maximum(effective_solid_fraction(grid, rho), max(rho_min_2d, RHO_FLOOR_2D))
     size = grid.n * grid.n
     ax = np.zeros(size + 1)
     ay = np.zeros(size + 1)
@@ -261,7 +278,8 @@ def drag_forces(grid: CellGrid, pressure_pa, solid_fraction_2d, x_m, y_m, r_m, g
     return fx, fy
 
 
-def _overlaps_of(grid, x_m, y_m, r_m, given):
+def _overlaps_of(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike,
+                 given: list[StencilOverlaps] | None) -> list[StencilOverlaps]:
     """``given`` if not None (checked to cover the same number of grains), else computed."""
     if given is None:
         return grain_overlaps(grid, x_m, y_m, r_m)
@@ -272,7 +290,7 @@ def _overlaps_of(grid, x_m, y_m, r_m, given):
     return given
 
 
-def interpolate_cell_field(grid: CellGrid, field, x_m, y_m) -> np.ndarray:
+def interpolate_cell_field(grid: CellGrid, field: ArrayLike, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
     """Bilinear interpolation of a cell-centred field at points (x, y) [m] (checked arguments;
     the kernel is ``coupling.geometry.interpolate_cell_field``).
 
@@ -284,7 +302,8 @@ def interpolate_cell_field(grid: CellGrid, field, x_m, y_m) -> np.ndarray:
     return _interpolate(grid, f, x, y)
 
 
-def carrier_velocity(grid: CellGrid, solid_fraction_2d, ux_m_s, uy_m_s, rho_cut_2d: float = RHO_MIN_2D):
+def carrier_velocity(grid: CellGrid, solid_fraction_2d: ArrayLike, ux_m_s: ArrayLike, uy_m_s: ArrayLike,
+                     rho_cut_2d: float = RHO_MIN_2D) -> tuple[np.ndarray, np.ndarray]:
     """Solid velocity [m/s] that carries the gas in the pressure equation, per cell.
 
     In eq. (2) the gas is advected with the granular velocity u and compressed by its
@@ -294,13 +313,20 @@ def carrier_velocity(grid: CellGrid, solid_fraction_2d, ux_m_s, uy_m_s, rho_cut_
     atmospheric in the cavity. Like the permeability cutoff of the paper (rho_min, IV.A),
     below the 2D solid fraction ``rho_cut_2d`` (default (3/2) 0.25) the velocity is scaled
     by rho / rho_cut, so that it vanishes smoothly where there is no granular medium.
+    ``rho_cut_2d = 0``: no fade. The fade is not free: the storage term of eq. 2 sees the
+    whole change of solid fraction while the faded velocity carries less solid than the
+    deposition moved, a gas source wherever rho < rho_cut (the cavity's edge, a decompacted
+    rim); docs/validation.md measures it.
     """
+    if not rho_cut_2d > 0:            # 0: no fade, the deposited velocity as it is
+        return np.asarray(ux_m_s), np.asarray(uy_m_s)
     rho = effective_solid_fraction(grid, solid_fraction_2d)
     w = np.clip(rho / float(rho_cut_2d), 0.0, 1.0)
     return np.asarray(ux_m_s) * w, np.asarray(uy_m_s) * w
 
 
-def smooth_sums(grid: CellGrid, *sums, passes: int = 1):
+def smooth_sums(grid: CellGrid, *sums: ArrayLike, passes: int = 1,
+                domain: ArrayLike | None = None) -> tuple[NDArray[np.float64], ...]:
     """Binomial smoothing of per-cell sums (flattened grid.shape arrays), ``passes`` times.
 
     Each pass convolves with [1 2 1]/4 in x and in y (a kernel of standard deviation
@@ -310,13 +336,46 @@ def smooth_sums(grid: CellGrid, *sums, passes: int = 1):
     crosses a cell face; the gas pressure feels every such jump as a compression on the
     scale of the absolute pressure. Smoothing the solid area and momentum the same way keeps
     solid fraction and velocity consistent. ``passes = 0`` returns the sums unchanged.
+
+    ``domain`` (grid.shape: each cell's area fraction inside the layer,
+    ``domain_area_fraction(grid)``; a bool mask counts as 1/0) confines the smoothing to the
+    layer: written as exchanges across cell faces, each pass moves between neighbours i, j
+    the amount min(f_i, f_j) (s_j / f_j - s_i / f_i) / 4 (s: the sum, f: the area fraction),
+    i.e. it diffuses the sum per unit of LAYER area. Between whole cells this is the same
+    [1 2 1]/4 kernel; nothing crosses into a cell outside the layer (f = 0); and a uniform
+    bed stays uniform up to the two circles, where the plain kernel spreads the bed's solid
+    into the inlet hole and beyond the rim and mixes cut cells (part hole) with whole ones,
+    which thins the cells along the circles and so changes the drag per grain there (1 / rho)
+    and the permeability next to the inlet (issue 14, item 4; bench/diag_exchange.py).
     """
     from scipy.ndimage import correlate1d
 
     if passes < 0:
         raise InvalidInputError(f"smoothing passes must be >= 0, got {passes!r}")
-    k = np.array([0.25, 0.5, 0.25])
     out = []
+    if domain is not None:
+        f = np.asarray(domain, dtype=float)
+        if f.shape != grid.shape:
+            raise InvalidInputError(f"domain must have the grid's shape {grid.shape}, got {f.shape}")
+        if not np.all((f >= 0) & (f <= 1)):
+            raise InvalidInputError("domain: area fractions must lie in [0, 1]")
+        inv = np.divide(1.0, f, out=np.zeros_like(f), where=f > 0)
+        mx = 0.25 * np.minimum(f[:, 1:], f[:, :-1])
+        my = 0.25 * np.minimum(f[1:, :], f[:-1, :])
+        for a in sums:
+            s_ = np.array(a, dtype=float).reshape(grid.shape)
+            for _ in range(passes):
+                q = s_ * inv
+                flux = mx * (q[:, 1:] - q[:, :-1])
+                s_[:, :-1] += flux
+                s_[:, 1:] -= flux
+                q = s_ * inv
+                flux = my * (q[1:, :] - q[:-1, :])
+                s_[:-1, :] += flux
+                s_[1:, :] -= flux
+            out.append(s_.ravel())
+        return tuple(out)
+    k = np.array([0.25, 0.5, 0.25])
     for a in sums:
         f = np.asarray(a, dtype=float).reshape(grid.shape)
         for _ in range(passes):

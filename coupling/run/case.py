@@ -157,12 +157,20 @@ class NumericsParams:
     cell_size_m : pressure-grid cell size [m] (<= r_in_m).
     skin_m : neighbour-list skin [m].
     drag_rho_min_2d : lower cutoff of the 2D solid fraction in the drag -grad P / n (the
-        volume a grain stands for is d pi r^2 / max(rho_2D, cutoff)); 0.375 = (3/2) 0.25.
+        volume a grain stands for is d pi r^2 / max(rho_2D, cutoff)); 0 (default) = none, eq. 4
+        as the paper writes it (it cuts the permeability only, IV.A), so that the grains of a
+        cell take the whole force of the pressure drop across it (momentum balance of the
+        Darcy gas); 0.375 = (3/2) 0.25 carries the permeability's cutoff over to the drag, as
+        this code did before (less drag on grains in loose cells).
+    carrier_rho_cut_2d : below this 2D solid fraction the solid velocity that carries the gas
+        in eq. 2 fades to 0 (coupling.exchange.carrier_velocity); 0 = no fade.
     max_overlap_fraction : stop when a contact overlap exceeds this fraction of the
         smaller diameter (checked at each snapshot).
     seed : seed of anything random in the run (the packing has its own).
     smoothing_passes : binomial smoothing passes of the deposited solid area and momentum
         (coupling.exchange.smooth_sums; 0 = exact disc/cell areas only).
+    smoothing_confined : the smoothing exchanges solid only between cells of the layer (no
+        solid spread into the inlet hole or beyond the rim); false: the plain kernel.
     overlap_pressure : solve the pressure of an interval on a second thread while LIGGGHTS
         runs it, the drag lagging the pressure by one interval (coupling/run/gas.py).
     relax_s : longest DEM time before the valve opens [s]: the packing, made with the softer
@@ -185,17 +193,22 @@ class NumericsParams:
     max_travel_per_coupling: float = 0.2
     cell_size_m: float = 1e-3
     skin_m: float = 2e-4
-    drag_rho_min_2d: float = RHO_MIN_2D
+    drag_rho_min_2d: float = 0.0
+    carrier_rho_cut_2d: float = RHO_MIN_2D
     max_overlap_fraction: float = 0.05
     seed: int = 1
     relax_s: float = 0.02
     relax_until: str = "no_sliding"
     overlap_pressure: bool = True
     smoothing_passes: int = 1
+    smoothing_confined: bool = True
 
     def __post_init__(self):
-        require_positive(self, "kn_N_per_m", "dt_s", "cell_size_m", "skin_m", "drag_rho_min_2d",
-                  "max_overlap_fraction")
+        require_positive(self, "kn_N_per_m", "dt_s", "cell_size_m", "skin_m", "max_overlap_fraction")
+        for key in ("drag_rho_min_2d", "carrier_rho_cut_2d"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and 0 <= v < 1.5):
+                raise ValueError(f"{key} must lie in [0, 1.5) (0: no cutoff), got {v!r}")
         if not (math.isfinite(self.relax_s) and self.relax_s >= 0):
             raise ValueError(f"relax_s must be >= 0 s, got {self.relax_s!r}")
         if self.relax_until not in ("no_sliding", "rest"):

@@ -33,6 +33,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--out", help="run folder (must not exist or be empty)")
     p.add_argument("--resume", metavar="RUN_DIR",
                    help="continue RUN_DIR from its last checkpoint (a longer --set injection.duration_s allowed)")
+    p.add_argument("--branch", metavar="RUN_DIR",
+                   help="a new run (--out NEW_DIR) from RUN_DIR's last checkpoint, with the --set changes")
     p.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
                    help="override one case parameter, e.g. --set numerics.kn_N_per_m=5000 (repeatable)")
     p.set_defaults(func=main)
@@ -61,7 +63,7 @@ def get_packing(case, comm):
     Under mpirun the packing must already be prepared (``heleshaw prepare CASE --np N``
     runs LIGGGHTS ranks of its own): the ranks of the run cannot start another mpirun.
     """
-    from coupling.prepare.driver import _complete, load_prepared, params_hash, prepare_packing
+    from coupling.prepare.driver import find_prepared, load_prepared, prepare_packing
 
     folder = case.packing_folder()
     result, error = None, None
@@ -72,14 +74,13 @@ def get_packing(case, comm):
                     raise UserError(f"packing not found: {folder} ([injection] packing_dir)")
                 result = load_prepared(folder)
             elif comm.Get_size() > 1:
-                if _complete(folder, params_hash(case.cell, case.packing)) is None:
+                result = find_prepared(case.cell, case.packing, folder)
+                if result is None:
                     raise UserError(f"no up-to-date packing in {folder}: run 'heleshaw prepare {case.folder}' "
                                     f"(without mpirun) before 'mpirun ... heleshaw run'")
-                result = load_prepared(folder)
             else:
                 result = prepare_packing(case.cell, case.packing, folder, engine="library",
                                          log=lambda m: print(f"[prepare] {m}", file=sys.stderr))
-            result = _Packing(result.x_m, result.y_m, result.r_m, result.summary, result.folder)
         except (UserError, NumericalError) as exc:
             error = (type(exc), str(exc))
     error = comm.bcast(error, root=0)
@@ -101,13 +102,6 @@ def _on_root(comm, fn):
     if error:
         raise UserError(error)
     return comm.bcast(result, root=0)
-
-
-class _Packing:
-    """What the run needs of a packing (picklable, to broadcast it to the ranks)."""
-
-    def __init__(self, x_m, y_m, r_m, summary, folder):
-        self.x_m, self.y_m, self.r_m, self.summary, self.folder = x_m, y_m, r_m, summary, folder
 
 
 def check_packing_matches(case, packing):
@@ -205,17 +199,20 @@ def claim_run_dir(run_dir: Path, numbered: bool) -> Path:
 def main(args: argparse.Namespace) -> int:
     from mpi4py import MPI
 
+    from coupling.engine.liggghts import plugin_path
     from coupling.run.case import load_case
     from coupling.run.driver import default_run_dir, run_injection, run_with_status
 
-    if getattr(args, "resume", None):
+    if getattr(args, "resume", None) or getattr(args, "branch", None):
         from coupling.run.resume import resume_main
+        plugin_path()           # a missing or stale fix plugin: one line, before the run is touched
         return resume_main(args)
     if not args.case:
         raise UserError("give a CASE (or --resume RUN_DIR)")
     comm = MPI.COMM_WORLD
     rank = comm.Get_rank()
     case = load_case(args.case, parse_overrides(args.set))          # validates everything
+    plugin_path()               # a missing or stale fix plugin: one line, before anything is made
     numbered = not args.out                 # the default folder: numbered if taken
     run_dir = _on_root(comm, lambda: check_run_dir(Path(args.out) if args.out else default_run_dir(case),
                                                    numbered))

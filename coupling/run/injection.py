@@ -48,6 +48,7 @@ from coupling.engine.datafile import write_data
 from coupling.errors import NumericalError, UserError
 from coupling.exchange import (carrier_velocity, deposit_sums, drag_forces, fields_from_sums, grain_overlaps,
                                smooth_sums)
+from coupling.geometry import domain_area_fraction
 from coupling.grid import CellGrid
 from coupling.io import write_text_atomic
 from coupling.pressure import PressureSolver
@@ -56,7 +57,7 @@ from coupling.run.filling import FROZEN_TYPE, fill_commands, wall_grains
 from coupling.run.gas import GasBudget, GridFields, OverlappedPressure, SyncPressure
 from coupling.run.observe import MOVING_SPEED_M_S, SETTLED_MOVING_FRACTION, RunObserver
 
-REPO = Path(__file__).resolve().parents[2]
+from coupling.resources import DATA as REPO  # holds liggghts_inputs/ (coupling/resources.py)
 LAYER_SCRIPT = REPO / "liggghts_inputs" / "hele_shaw_layer.in"
 
 #: The standing cell has settled when this fraction of the grains moves slower than
@@ -126,6 +127,8 @@ class InjectionRun:
         self.grid = CellGrid(r_in_m=cell.r_in_m, r_out_m=cell.r_out_m, h_m=nm.cell_size_m,
                              margin_m=float(self.r0.max()) + nm.smoothing_passes * nm.cell_size_m)
         _check_time_step(case, self.r0, self.density)
+        # the cells of the layer, to which the smoothing is confined (issue 14, item 4)
+        self._domain = domain_area_fraction(self.grid) if nm.smoothing_confined else None
         self.n_initial = int(self.x0.size)
         self.n_removed = 0
         self.timers = Timers()
@@ -386,10 +389,10 @@ class InjectionRun:
         self.comm.Allreduce(packed, total, op=MPI.SUM)
         m = grid.n * grid.n
         area, area_vx, area_vy = smooth_sums(grid, total[:m], total[m:2 * m], total[2 * m:],
-                                             passes=nm.smoothing_passes)
+                                             passes=nm.smoothing_passes, domain=self._domain)
         rho2d, ux, uy = fields_from_sums(grid, area, area_vx, area_vy)
         # solid velocity in the gas equation: vanishes where there is no medium
-        fields = GridFields(rho2d, *carrier_velocity(grid, rho2d, ux, uy, nm.drag_rho_min_2d))
+        fields = GridFields(rho2d, *carrier_velocity(grid, rho2d, ux, uy, nm.carrier_rho_cut_2d))
         self.timers.deposit_s += time.perf_counter() - tc
         return fields
 

@@ -171,3 +171,37 @@ def test_two_ranks_resume_to_the_uninterrupted_result(tmp_path, cli_case):
     sa = json.loads((ref / "summary.json").read_text())
     sb = json.loads((run / "summary.json").read_text())
     assert_same_run(ref, run, sa, sb, ignore=("mpi_ranks",))
+
+
+def test_branch_without_changes_is_the_resumed_run_and_with_changes_another(tmp_path, cli_case):
+    """--branch copies the checkpoint into a new folder: with no --set it continues exactly as
+    --resume would (same numbers to the last digit), the source is not touched; a changed model
+    parameter gives another run from the same state; what fixes the grid is refused."""
+    src = tmp_path / "src"
+    proc = _cli("run", str(cli_case), "--out", str(src), "--set", "injection.duration_s=0.015")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    t_ck = _checkpoint_time(src)
+    assert 0.0 < t_ck < 0.015
+    before = {p.name: p.stat().st_mtime_ns for p in src.rglob("*") if p.is_file()}
+    same = tmp_path / "same"
+    b = _cli("run", "--branch", str(src), "--out", str(same), "--set", "injection.duration_s=0.03")
+    assert b.returncode == 0, b.stderr[-2000:]
+    assert f"branching {same} from {src} from t = {t_ck:g} s" in b.stderr
+    assert {p.name: p.stat().st_mtime_ns for p in src.rglob("*") if p.is_file()} == before
+    res = _cli("run", "--resume", str(src), "--set", "injection.duration_s=0.03")
+    assert res.returncode == 0, res.stderr[-2000:]
+    sa = json.loads((src / "summary.json").read_text())
+    sb = json.loads((same / "summary.json").read_text())
+    assert_same_run(src, same, sa, sb)
+    other = tmp_path / "other"
+    c = _cli("run", "--branch", str(src), "--out", str(other), "--set", "injection.duration_s=0.03",
+             "--set", "injection.overpressure_pa=400")
+    assert c.returncode == 0, c.stderr[-2000:]
+    ta, tc = read_timeseries(same / "timeseries.csv"), read_timeseries(other / "timeseries.csv")
+    k = int(np.searchsorted(ta["t_s"], t_ck + 1e-9))
+    assert np.array_equal(ta["t_s"], tc["t_s"])
+    assert np.array_equal(ta["p_mid_pa"][:k], tc["p_mid_pa"][:k])       # one history until the checkpoint
+    assert tc["p_mid_pa"][-1] > ta["p_mid_pa"][-1] + 1.0               # then more pressure
+    bad = _cli("run", "--branch", str(src), "--out", str(tmp_path / "bad"), "--set", "numerics.cell_size_m=0.0005")
+    assert bad.returncode == 2 and "cannot change numerics.cell_size_m" in bad.stderr
+    assert not (tmp_path / "bad").exists()

@@ -36,6 +36,12 @@ VARIANTS = {
     "filling": {"injection": {"overpressure_pa": 70.0, "duration_s": 0.008, "initial_stress": "filling",
                               "fill_s": 0.006, "fill_ramp_s": 0.002},
                 "numerics": {"overlap_pressure": False, "relax_s": 0.004}},
+    # the exchange as it was before issue 14's items 2 and 4 (drag cut below rho_2D 0.375, the
+    # smoothing kernel unconfined): its reference is the one recorded before that change
+    "filling_old_exchange": {"injection": {"overpressure_pa": 70.0, "duration_s": 0.008, "initial_stress": "filling",
+                                           "fill_s": 0.006, "fill_ramp_s": 0.002},
+                             "numerics": {"overlap_pressure": False, "relax_s": 0.004, "drag_rho_min_2d": 0.375,
+                                          "smoothing_confined": False}},
 }
 
 

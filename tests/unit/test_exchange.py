@@ -157,6 +157,36 @@ def test_single_grain_drag_formula_and_cutoff():
     assert abs(fx[0]) < 1e-15
 
 
+def test_drag_without_cutoff_hands_the_grains_the_whole_pressure_force():
+    """rho_min_2d = 0 (eq. 4 as the paper writes it, the case default): the grains of every
+    cell with solid take exactly -grad P times the cell's bed volume, however loose the cell
+    (momentum balance of the Darcy gas); a lone grain takes its whole cell's force."""
+    grid = CellGrid(r_in_m=0.003, r_out_m=0.03, h_m=2e-3)
+    rng = np.random.default_rng(12)
+    n = 3000                                     # loose: most cells below rho_2D 0.375
+    x = rng.uniform(-0.03, 0.03, n)
+    y = rng.uniform(-0.03, 0.03, n)
+    r = rng.uniform(0.33e-3, 0.67e-3, n)
+    rho, _, _ = exchange.deposit(grid, x, y, r, np.zeros(n), np.zeros(n))
+    assert np.mean((rho > 1e-3) & (rho < 0.375)) > 0.2
+    X, Y = grid.centres()
+    P = 101325.0 + 300.0 * np.sin(X / 0.02) + 200.0 * Y / 0.03
+    gap = 1e-3
+    fx, fy = exchange.drag_forces(grid, P, rho, x, y, r, gap, rho_min_2d=0.0)
+    gx, gy = exchange.cell_pressure_gradient(grid, P)
+    from coupling.geometry import domain_area_fraction
+    f = np.maximum(domain_area_fraction(grid), 0.5)
+    w = f * np.minimum(1.0, exchange.effective_solid_fraction(grid, rho) / exchange.RHO_FLOOR_2D)
+    assert fx.sum() == pytest.approx(-gap * grid.cell_area_m2 * np.sum(gx * w), rel=1e-12)
+    assert fy.sum() == pytest.approx(-gap * grid.cell_area_m2 * np.sum(gy * w), rel=1e-12)
+    g1 = CellGrid(r_in_m=0.003, r_out_m=0.02, h_m=1e-3)
+    rho1, _, _ = exchange.deposit(g1, [5.5e-3], [5.5e-3], [0.3e-3], [0.0], [0.0])
+    X1, Y1 = g1.centres()
+    f1x, f1y = exchange.drag_forces(g1, 101325.0 - 1e4 * Y1, rho1, [5.5e-3], [5.5e-3], [0.3e-3], 1e-3,
+                                    rho_min_2d=0.0)
+    assert f1y[0] == pytest.approx(1e4 * 1e-3 * 1e-3 ** 2, rel=1e-12)
+
+
 def test_cell_gradient_exact_for_linear_field_across_cut_faces():
     # Fill inactive cells with the linear field evaluated ON the circle crossing points would be
     # needed for exactness there; with the field's own values in inactive cells the active cells
