@@ -1,15 +1,24 @@
 """Cost of fix plate_friction (with its per-atom stress) on a ~40 000-grain 2D packing.
 
-Runs the same packing with and without the fix in one process, the modes interleaved
-several times (best of each taken: the machine is shared), and prints steps per second
-and the ratio. The fix's keyword ``every N`` refreshes the per-atom stress every N steps;
-the per-atom virial tally in the pair style is most of the fix's cost. The packing
-is a square lattice of polydisperse discs (diameters 1.00-1.04 mm at 1 mm spacing, so
-every grain has its 4 neighbours in contact), gently pulled toward the centre.
+Runs the same packing, steps and drag in one process, side by side:
+
+  plain LIGGGHTS            no fix plate_friction
+  default every N           the fix's default: its own ``compute stress/atom ... pair``
+                            (the pair style tallies the per-atom virial on every step
+                            with a fresh stress)
+  stress own every N        keyword ``stress own``: the fix accumulates the contact virial
+                            itself in a pass over the pair style's neighbour list
+
+the modes interleaved several times (best of each taken: the machine is shared), and
+prints steps per second and the ratio to plain LIGGGHTS. The fix's keyword ``every N``
+refreshes the per-atom stress every N steps. Measured (40 000 grains, 1000 steps, every 1,
+CPU time): plain 1.000 : default 1.438 : stress own 1.538. The packing is a square lattice of
+polydisperse discs (diameters 1.00-1.04 mm at 1 mm spacing, so every grain has its 4
+neighbours in contact), gently pulled toward the centre.
 
     .venv/bin/python bench/bench_plate_friction.py [--side 200] [--steps 1000] [--repeats 3]
-                                                   [--every 1 2 4]
-Target (issue 2): the fix costs at most 30% extra.
+                                                   [--every 1 4] [--no-own]
+Target (issue 2): the fix (default, every 1) costs at most 30% extra.
 """
 
 from __future__ import annotations
@@ -35,10 +44,12 @@ def build(side: int, seed: int = 7):
     return x, y, r
 
 
-def time_run(lmp, steps: int) -> float:
-    t0 = time.perf_counter()
+def time_run(lmp, steps: int) -> tuple[float, float]:
+    """Wall time and CPU time of this thread (LIGGGHTS runs in it): on a shared machine
+    the CPU time is the steadier of the two."""
+    t0, c0 = time.perf_counter(), time.thread_time()
     lmp.command(f"run {steps} pre no post no")
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.thread_time() - c0
 
 
 def main() -> None:
@@ -47,16 +58,20 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--gamma", type=float, default=0.25, help="plate friction coefficient")
-    ap.add_argument("--every", type=int, nargs="+", default=[1, 2, 4],
+    ap.add_argument("--every", type=int, nargs="+", default=[1],
                     help="stress refresh intervals of the fix to time")
+    ap.add_argument("--no-own", action="store_true",
+                    help="skip the runs with keyword 'stress own' (the fix's own virial pass)")
     args = ap.parse_args()
     x, y, r = build(args.side)
     tmp = Path(tempfile.mkdtemp())
     half = 0.5 * args.side * 1e-3 + 5e-3
-    modes = {"plain LIGGGHTS": None}
+    modes: dict[str, tuple[int, str] | None] = {"plain LIGGGHTS": None}
     for k in args.every:
-        modes[f"plate_friction every {k}"] = k
-    times: dict[str, list[float]] = {m: [] for m in modes}
+        modes[f"default every {k}"] = (k, "")
+        if not args.no_own:
+            modes[f"stress own every {k}"] = (k, " stress own")
+    times: dict[str, list[tuple[float, float]]] = {m: [] for m in modes}
     with open_scene(tmp, x, y, r, box=(-half, half, -half, half), kn_N_per_m=1000.0,
                     gamman_per_s=2e4, dt_s=5e-6) as lmp:
         n = lmp.natoms
@@ -73,23 +88,30 @@ def main() -> None:
         lmp.command("unfix fric")
         lmp.command("run 200")                          # warm-up, builds lists
         for _ in range(args.repeats):
-            for mode, every in modes.items():
-                if every is not None:
+            for mode, spec in modes.items():
+                if spec is not None:
+                    every, stress = spec
                     lmp.commands("unfix integ\nunfix e2d\n"
-                                 f"fix fric mobile plate_friction gamma {args.gamma} lambda 1.0 gap 0.001 every {every}\n"
+                                 f"fix fric mobile plate_friction gamma {args.gamma} lambda 1.0 gap 0.001 "
+                                 f"every {every}{stress}\n"
                                  "fix integ mobile nve/sphere\nfix e2d all enforce2d")
                 lmp.command("run 0")                   # re-init with the new fix list
                 set_drag()
                 times[mode].append(time_run(lmp, args.steps))
-                if every is not None:
-                    lmp.command("unfix fric")
-    base = min(times["plain LIGGGHTS"])
-    print(f"grains: {n}, steps per run: {args.steps}, repeats: {args.repeats} (best of each)")
-    print(f"{'run':<28}{'wall s':>10}{'grain-steps/s':>16}{'steps/s':>10}{'ratio':>8}")
-    for mode, t in times.items():
-        rate = n * args.steps / min(t)
-        print(f"{mode:<28}{min(t):>10.3f}{rate:>16.3e}{rate / n:>10.1f}{min(t) / base:>8.3f}")
-    print("target (issue 2): ratio <= 1.30")
+                if spec is not None:
+                    lmp.command("unfix fric")          # deletes the default's compute too
+    wall = {m: min(t[0] for t in ts) for m, ts in times.items()}
+    cpu = {m: min(t[1] for t in ts) for m, ts in times.items()}
+    print(f"grains: {n}, steps per run: {args.steps}, repeats: {args.repeats} (best of each), "
+          f"plate friction gamma {args.gamma}")
+    print(f"{'run':<32}{'wall s':>9}{'cpu s':>9}{'grain-steps/s':>15}{'ratio wall':>12}{'ratio cpu':>11}")
+    for mode in times:
+        rate = n * args.steps / cpu[mode]
+        print(f"{mode:<32}{wall[mode]:>9.3f}{cpu[mode]:>9.3f}{rate:>15.3e}"
+              f"{wall[mode] / wall['plain LIGGGHTS']:>12.3f}{cpu[mode] / cpu['plain LIGGGHTS']:>11.3f}")
+    print(f"cpu ratios ({' : '.join(times)}) = "
+          + " : ".join(f"{cpu[m] / cpu['plain LIGGGHTS']:.3f}" for m in times))
+    print("target (issue 2): default every 1, ratio <= 1.30")
 
 
 if __name__ == "__main__":

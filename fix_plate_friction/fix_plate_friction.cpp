@@ -5,9 +5,10 @@
    Per grain i, with the in-plane stress of eq. (5)-(6) of the paper
    (Eriksen et al., air injection in a radial Hele-Shaw cell):
 
-     S_i     = -(s_xx + s_yy)/2        from compute stress/atom (pair part),
-                                       units of stress x volume, >= 0 when
-                                       the grain is compressed
+     S_i     = -(s_xx + s_yy)/2        pair (contact) part of the per-atom
+                                       stress x volume, >= 0 when the grain
+                                       is compressed: s_aa = -sum_j (1/2)
+                                       r_ij,a F_ij,a over the grain's contacts
      P_par_i = S_i / V_i               mean in-plane pressure over the grain
                                        volume V_a of eq. (5): keyword volume,
                                        'column' V_i = pi r_i^2 d (default) or
@@ -20,6 +21,43 @@
    of diameter d) gives the stress term 3 d / (4 r_i) times that, 1.5x for
    r_i = d/2. The paper leaves V_a open; the continuum Janssen reading (plate
    stress lambda times the in-plane stress of the layer) is 'column'.
+
+   Stress. By default (no keyword stress) the fix creates its own compute
+   stress/atom with keyword pair (ID: fix-ID_stress) and asks for the per-atom
+   virial on every step with a fresh stress (keyword every): the pair style
+   then tallies it in its force loop (Pair::ev_tally_xyz). With keyword
+   stress ID the named compute stress/atom is used instead. Either works with
+   any pair style.
+
+   With keyword 'stress own' (so a user compute cannot be called 'own') the
+   fix accumulates s_xx and s_yy itself instead, in one pass over the
+   granular pair style's neighbour list (a copy of it: requested in init(),
+   no extra build), re-evaluating the contact force of pair_style gran model
+   hooke/stiffness tangential no_history as LIGGGHTS does
+   (normal_model_hooke_stiffness.h, tangential_model_no_history.h,
+   surface_model_default.h, pair_gran_base.h):
+
+     F_n = k_n delta_n - gamma_n m_eff v_n,   delta_n = r_i + r_j - |r_ij|
+     F_t = -g v_t,r, g = min(gamma_t m_eff, mu |F_n| / |v_t,r|)   (0 if gamma_t = 0)
+     F_ij = F_n e_n + F_t,  s_aa,i += -(1/2) r_ij,a F_ij,a  for i and j
+
+   (k_n, gamma_n, gamma_t, mu from the fix property/global kn, gamman, gammat,
+   coefficientFriction; m_eff as the pair style: frozen and rigid bodies
+   included), with the same operations in the same order as the pair style's
+   per-atom virial tally followed by compute stress/atom, so that both give
+   the same bits (tests/integration/test_fix_own_virial.py): an independent
+   check of the compute's numbers. With newton pair on, the ghost atoms' sums
+   go back to their owners by reverse communication. With 'stress own',
+   another contact model (or cohesion, rolling friction, a hybrid pair style)
+   is an error in init(); model settings that change the force law but
+   cannot be queried (absolute_damping, limitForce, tangential_damping off)
+   are not supported. Cost (bench/bench_plate_friction.py, 40 000 grains,
+   every 1, CPU time): plain LIGGGHTS 1.000, the default compute 1.438,
+   'stress own' 1.538 (a short rerun: 1.37 : 1.36, i.e. close) -- the own
+   pass is a second walk through the neighbour list and is not faster than
+   the tally inside the pair style's walk, and it supports one contact
+   model only: which is why it is not the default. Keyword every is what
+   makes the fix cheaper.
 
    Time stepping. LIGGGHTS integrates with velocity Verlet: in post_force
    the velocity is the half-step v(n-1/2) and the force f(n) set here moves
@@ -52,6 +90,11 @@
 #include "error.h"
 #include "force.h"
 #include "comm.h"
+#include "neighbor.h"
+#include "neigh_list.h"
+#include "neigh_request.h"
+#include "pair_gran.h"
+#include "fix_property_global.h"
 
 using namespace LAMMPS_NS;
 using namespace FixConst;
@@ -88,8 +131,10 @@ static double parse_number(Error *error, Fix *fix, const char *key, const char *
 FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   Fix(lmp, narg, arg),
   gamma_(-1.0), lambda_(-1.0), gap_(-1.0), gravity_(9.81), every_(1), sphere_(0),
-  id_stress_(NULL), own_stress_(0), stress_(NULL), peratom_(NULL),
-  totals_reduced_(0)
+  id_stress_(NULL), own_stress_(0), own_virial_(0), stress_(NULL),
+  list_(NULL), pair_(NULL), virial_(NULL), nmax_virial_(0),
+  ntypes_(0), kn_(NULL), gamman_(NULL), gammat_(NULL), xmu_(NULL), tangential_(0), uniform_(0),
+  peratom_(NULL), totals_reduced_(0)
 {
   char msg[512];
   if (domain->dimension != 2)
@@ -136,9 +181,13 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
         error->fix_error(FLERR, this, msg);
       }
     } else if (strcmp(key, "stress") == 0) {
-      delete [] id_stress_;
-      id_stress_ = new char[strlen(value) + 1];
-      strcpy(id_stress_, value);
+      if (strcmp(value, "own") == 0) {
+        own_virial_ = 1;            // the fix's own pass (compute_own_virial)
+      } else {
+        delete [] id_stress_;
+        id_stress_ = new char[strlen(value) + 1];
+        strcpy(id_stress_, value);
+      }
     } else {
       double d = parse_number(error, this, key, value);
       if (strcmp(key, "gamma") == 0) gamma_ = d;
@@ -161,8 +210,9 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
     error->fix_error(FLERR, this, "requires atom attributes radius and rmass (atom_style sphere)");
 
   // Our own compute of the pair (contact) part of the per-atom stress, unless
-  // the user named one: kinetic terms are not a stress carried by contacts.
-  if (id_stress_ == NULL) {
+  // the user named one or chose 'stress own': kinetic terms are not a stress
+  // carried by contacts.
+  if (id_stress_ == NULL && !own_virial_) {
     const char *suffix = "_stress";
     id_stress_ = new char[strlen(id) + strlen(suffix) + 1];
     strcpy(id_stress_, id);
@@ -175,6 +225,9 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
     modify->add_compute(4, carg);
     own_stress_ = 1;
   }
+  // 'stress own': the pair part accumulated by this fix (compute_own_virial);
+  // ghost sums go to their owners (newton pair on): 2 values.
+  if (own_virial_) comm_reverse = 2;
 
   scalar_flag = 1;          // number of sliding grains
   vector_flag = 1;
@@ -200,6 +253,11 @@ FixPlateFriction::~FixPlateFriction()
 {
   atom->delete_callback(id, 0);
   memory->destroy(peratom_);
+  memory->destroy(virial_);
+  delete [] kn_;
+  delete [] gamman_;
+  delete [] gammat_;
+  delete [] xmu_;
   if (own_stress_ && modify->find_compute(id_stress_) >= 0)
     modify->delete_compute(id_stress_);
   delete [] id_stress_;
@@ -219,16 +277,21 @@ int FixPlateFriction::setmask()
 void FixPlateFriction::init()
 {
   char msg[512];
-  int icompute = modify->find_compute(id_stress_);
-  if (icompute < 0) {
-    snprintf(msg, sizeof(msg), "stress compute '%s' does not exist", id_stress_);
-    error->fix_error(FLERR, this, msg);
-  }
-  stress_ = modify->compute[icompute];
-  if (strcmp(stress_->style, "stress/atom") != 0) {
-    snprintf(msg, sizeof(msg), "compute '%s' must be of style stress/atom, not %s",
-             id_stress_, stress_->style);
-    error->fix_error(FLERR, this, msg);
+  if (!own_virial_) {
+    int icompute = modify->find_compute(id_stress_);
+    if (icompute < 0) {
+      snprintf(msg, sizeof(msg), "stress compute '%s' does not exist", id_stress_);
+      error->fix_error(FLERR, this, msg);
+    }
+    stress_ = modify->compute[icompute];
+    if (strcmp(stress_->style, "stress/atom") != 0) {
+      snprintf(msg, sizeof(msg), "compute '%s' must be of style stress/atom, not %s",
+               id_stress_, stress_->style);
+      error->fix_error(FLERR, this, msg);
+    }
+  } else {
+    stress_ = NULL;
+    init_own_virial();
   }
 
   // The bound applies to the sum of all other in-plane forces, so this fix
@@ -245,7 +308,97 @@ void FixPlateFriction::init()
   }
 
   // the setup() force computation of this run needs the per-atom virial
-  request_virial_on(update->ntimestep);
+  if (stress_) request_virial_on(update->ntimestep);
+}
+
+/* ----------------------------------------------------------------------
+   stress own: check the contact model, read its parameters, ask for a list
+------------------------------------------------------------------------- */
+
+void FixPlateFriction::init_own_virial()
+{
+  // The force law of compute_own_virial() is that of one contact model; with
+  // 'stress own' anything else (another model, hybrid pair styles, cohesion, rolling
+  // friction, the multicontact radius correction) would make the stress wrong, so it
+  // is an error. The default (compute stress/atom) never comes here.
+  PairGran *pg = NULL;
+  if (force->pair && force->pair_style && strcmp(force->pair_style, "gran") == 0)
+    pg = dynamic_cast<PairGran *>(force->pair);
+  if (!pg || !pg->contact_match("surface", "default") ||
+      !pg->contact_match("normal", "hooke/stiffness") ||
+      !pg->contact_match("tangential", "no_history") ||
+      !pg->contact_match("cohesion", "off") ||
+      !pg->contact_match("rolling_friction", "off") || pg->storeSumDelta())
+    error->fix_error(FLERR, this,
+                     "'stress own' computes the contact stress itself only for pair_style gran "
+                     "model hooke/stiffness tangential no_history (no cohesion, no rolling "
+                     "friction); for another pair style leave out keyword stress (the fix's "
+                     "compute stress/atom) or use keyword 'stress ID' of a compute stress/atom");
+  pair_ = pg;
+
+  // per type pair parameters, as the contact model reads them (global_properties.cpp:
+  // createKn, createGamman, createGammat, createCoeffFrict; hooke/stiffness refuses
+  // coarse graining, so no cg factors)
+  const int n = atom->ntypes;
+  if (n != ntypes_ || !kn_) {
+    delete [] kn_;
+    delete [] gamman_;
+    delete [] gammat_;
+    delete [] xmu_;
+    ntypes_ = n;
+    const int size = (n + 1) * (n + 1);
+    kn_ = new double[size];
+    gamman_ = new double[size];
+    gammat_ = new double[size];
+    xmu_ = new double[size];
+  }
+  read_pair_property("kn", kn_);
+  read_pair_property("gamman", gamman_);
+  read_pair_property("gammat", gammat_);
+  read_pair_property("coefficientFriction", xmu_);
+  tangential_ = 0;
+  uniform_ = 1;
+  for (int k = 0; k < (n + 1) * (n + 1); k++) {
+    kn_[k] /= force->nktv2p;          // as the model: kn /= force->nktv2p
+    if (gammat_[k] != 0.0) tangential_ = 1;
+  }
+  for (int i = 1; i <= n; i++)
+    for (int j = 1; j <= n; j++)
+      if (kn_[i * (n + 1) + j] != kn_[(n + 1) + 1] || gamman_[i * (n + 1) + j] != gamman_[(n + 1) + 1])
+        uniform_ = 0;
+
+  // a perpetual granular list: Neighbor makes it a copy of the pair style's own
+  int irequest = neighbor->request((void *) this);
+  neighbor->requests[irequest]->half = 0;
+  neighbor->requests[irequest]->gran = 1;
+  neighbor->requests[irequest]->pair = 0;
+  neighbor->requests[irequest]->fix = 1;
+  neighbor->requests[irequest]->occasional = 0;
+}
+
+void FixPlateFriction::read_pair_property(const char *name, double *table)
+{
+  const int n = ntypes_;
+  for (int k = 0; k < (n + 1) * (n + 1); k++) table[k] = 0.0;
+  Fix *fix = modify->find_fix_property(name, "property/global", "peratomtypepair", 0, 0, style, false);
+  if (!fix) {
+    char msg[256];
+    snprintf(msg, sizeof(msg), "needs the contact parameter '%s' (fix property/global %s "
+             "peratomtypepair) of model hooke/stiffness for 'stress own'", name, name);
+    error->fix_error(FLERR, this, msg);
+  }
+  FixPropertyGlobal *prop = static_cast<FixPropertyGlobal *>(fix);
+  // types the matrix does not cover cannot be in contact: the pair style stops first
+  const int rows = prop->size_array_rows < n ? prop->size_array_rows : n;
+  const int cols = prop->size_array_cols < n ? prop->size_array_cols : n;
+  for (int i = 1; i <= rows; i++)
+    for (int j = 1; j <= cols; j++)
+      table[i * (n + 1) + j] = prop->compute_array(i - 1, j - 1);
+}
+
+void FixPlateFriction::init_list(int /*id*/, NeighList *ptr)
+{
+  list_ = ptr;
 }
 
 /* ---------------------------------------------------------------------- */
@@ -253,8 +406,8 @@ void FixPlateFriction::init()
 void FixPlateFriction::request_virial_on(bigint step)
 {
   // Pair styles tally the per-atom virial only on steps a compute asked for. This
-  // tally is the main cost of the fix, hence keyword every: ask for the next step
-  // on which the stress is refreshed.
+  // tally is most of the cost of the fix, hence keyword every: ask for the next step
+  // on which the stress is refreshed (not with 'stress own', which needs no tally).
   if (step % every_) step += every_ - step % every_;
   stress_->addstep(step);
 }
@@ -264,7 +417,7 @@ void FixPlateFriction::request_virial_on(bigint step)
 void FixPlateFriction::setup(int /*vflag*/)
 {
   apply(0.5 * update->dt, 1);
-  request_virial_on(update->ntimestep + 1);
+  if (stress_) request_virial_on(update->ntimestep + 1);
 }
 
 /* ---------------------------------------------------------------------- */
@@ -272,28 +425,37 @@ void FixPlateFriction::setup(int /*vflag*/)
 void FixPlateFriction::post_force(int /*vflag*/)
 {
   apply(update->dt, update->ntimestep % every_ == 0);
-  request_virial_on(update->ntimestep + 1);
+  if (stress_) request_virial_on(update->ntimestep + 1);
 }
 
 /* ---------------------------------------------------------------------- */
 
 void FixPlateFriction::apply(double dt_kick, int fresh_stress)
 {
+  // per-atom pair stress x volume: s[i][0], s[i][1] = -nktv2p sum_j (1/2) r_ij,a F_ij,a
+  // (a = x, y) over the contacts of i, from the compute stress/atom or the own pass
   double **s = NULL;
   if (fresh_stress) {
-    if (stress_->invoked_peratom != update->ntimestep) stress_->compute_peratom();
-    s = stress_->array_atom;
+    if (stress_) {
+      if (stress_->invoked_peratom != update->ntimestep) stress_->compute_peratom();
+      s = stress_->array_atom;
+    } else {
+      compute_own_virial();
+      s = virial_;
+    }
   }
 
   double **v = atom->v;
   double **f = atom->f;
-  double *radius = atom->radius;
-  double *rmass = atom->rmass;
-  int *mask = atom->mask;
+  const double *radius = atom->radius;
+  const double *rmass = atom->rmass;
+  const int *mask = atom->mask;
   const int nlocal = atom->nlocal;
   const double inv_dt = 1.0 / dt_kick;
 
-  for (int k = 0; k < 4; k++) totals_[k] = 0.0;
+  // sums in locals, not in totals_: the compiler cannot keep a member in a register
+  // across the stores to f and v (they might alias), which chained every iteration
+  double n_sliding = 0.0, n_stuck = 0.0, sum_friction = 0.0, sum_bound = 0.0;
   totals_reduced_ = 0;
 
   for (int i = 0; i < nlocal; i++) {
@@ -325,34 +487,221 @@ void FixPlateFriction::apply(double dt_kick, int fresh_stress)
     const double sy = f[i][1] + m * v[i][1] * inv_dt;
     const double sn = sqrt(sx * sx + sy * sy);
 
-    double ffx, ffy, sliding;
+    double ffx, ffy, fmag;
     if (sn <= bound) {
       // static: the grain is (brought) at rest. Setting v = 0 and the net in-plane
       // force to 0 is what v(n+1/2) = 0 means, without the round-off residue that
       // v + dt (F_o + F_fric)/m would leave (a denormal of either sign).
       ffx = -sx;
       ffy = -sy;
+      fmag = sn;                       // = sqrt(ffx^2 + ffy^2), to the bit
       f[i][0] = 0.0;
       f[i][1] = 0.0;
       v[i][0] = 0.0;
       v[i][1] = 0.0;
-      sliding = 0.0;
+      n_stuck += 1.0;
+      out[COL_SLIDING] = 0.0;
     } else {                           // sliding: full bound against the trial velocity
       ffx = -bound * sx / sn;
       ffy = -bound * sy / sn;
+      fmag = sqrt(ffx * ffx + ffy * ffy);
       f[i][0] += ffx;
       f[i][1] += ffy;
-      sliding = 1.0;
+      n_sliding += 1.0;
+      out[COL_SLIDING] = 1.0;
     }
-
     out[COL_PPAR] = svol / vol;
     out[COL_FX] = ffx;
     out[COL_FY] = ffy;
     out[COL_BOUND] = bound;
-    out[COL_SLIDING] = sliding;
-    totals_[sliding > 0.0 ? TOT_SLIDING : TOT_STUCK] += 1.0;
-    totals_[TOT_FRICTION] += sqrt(ffx * ffx + ffy * ffy);
-    totals_[TOT_BOUND] += bound;
+    sum_friction += fmag;
+    sum_bound += bound;
+  }
+  totals_[TOT_SLIDING] = n_sliding;
+  totals_[TOT_STUCK] = n_stuck;
+  totals_[TOT_FRICTION] = sum_friction;
+  totals_[TOT_BOUND] = sum_bound;
+}
+
+/* ----------------------------------------------------------------------
+   stress own: per-atom pair virial (xx, yy) of the contacts in the pair style's list:
+   the contact force of hooke/stiffness + tangential no_history re-evaluated
+   with the operations of PairGranBase::compute_force(), then tallied as
+   Pair::ev_tally_xyz() tallies vatom (1/2 r_ij,a F_ij,a to i and to j), in
+   the same order, so that the sums equal those of compute stress/atom to the
+   bit. Reads x, v, omega, radius, rmass of owned and ghost atoms: the same
+   values the pair style used for this step's forces (post_force and setup
+   come right after the force computation; ghost velocities are communicated,
+   which pair gran requires). Ghost atoms' sums (newton pair on) go to their
+   owners by reverse communication; the owned sums are then multiplied by
+   -nktv2p as compute stress/atom does (stress x volume).
+------------------------------------------------------------------------- */
+
+void FixPlateFriction::compute_own_virial()
+{
+  const int nlocal = atom->nlocal;
+  const int nall = nlocal + atom->nghost;
+  const int newton_pair = force->newton_pair;
+  if (atom->nmax > nmax_virial_) {
+    memory->destroy(virial_);
+    nmax_virial_ = atom->nmax;
+    memory->create(virial_, nmax_virial_, 2, "plate_friction:virial");
+  }
+  if (!list_) error->fix_error(FLERR, this, "internal error: no neighbour list");
+  if (nall == 0) return;
+  // the per-atom arrays of LAMMPS (memory->create/grow) are contiguous: x[i][k] = x0[3 i + k]
+  double *w = virial_[0];
+  const int nclear = newton_pair ? nall : nlocal;
+  memset(w, 0, 2 * (size_t) nclear * sizeof(double));
+
+  const double *x = atom->x[0];
+  const double *v = atom->v[0];
+  const double *omega = atom->omega ? atom->omega[0] : NULL;
+  const double *radius = atom->radius;
+  const double *rmass = atom->rmass;
+  const int *type = atom->type;
+  const int *mask = atom->mask;
+  const int freeze_bit = pair_->freeze_group_bit();
+  const double *mass_rigid = pair_->fr_pair() ? pair_->mr_pair() : NULL;
+  const int nt = ntypes_ + 1;
+  const int tangential = tangential_ && omega;
+  // one parameter set for all type pairs (the project's case): no type look-up
+  const int uniform = uniform_;
+  const double kn_all = kn_[nt + 1];
+  const double gamman_all = gamman_[nt + 1];
+
+  const int inum = list_->inum;
+  const int *ilist = list_->ilist;
+  const int *numneigh = list_->numneigh;
+  int **firstneigh = list_->firstneigh;
+
+  for (int ii = 0; ii < inum; ii++) {
+    const int i = ilist[ii];
+    const double xtmp = x[3 * i];
+    const double ytmp = x[3 * i + 1];
+    const double ztmp = x[3 * i + 2];
+    const double vxi = v[3 * i];
+    const double vyi = v[3 * i + 1];
+    const double vzi = v[3 * i + 2];
+    const double radi = radius[i];
+    const double mi0 = rmass[i];
+    const int itype = type[i];
+    const int *jlist = firstneigh[i];
+    const int jnum = numneigh[i];
+    // i's sums continue from what earlier atoms' pairs gave it, in list order (as vatom)
+    double wxx = w[2 * i];
+    double wyy = w[2 * i + 1];
+
+    for (int jj = 0; jj < jnum; jj++) {
+      const int j = jlist[jj] & NEIGHMASK;
+      const double delx = xtmp - x[3 * j];
+      const double dely = ytmp - x[3 * j + 1];
+      const double delz = ztmp - x[3 * j + 2];
+      const double rsq = delx * delx + dely * dely + delz * delz;
+      const double radj = radius[j];
+      const double radsum = radi + radj;
+      if (!(rsq < radsum * radsum)) continue;
+
+      const double r = sqrt(rsq);
+      const double rinv = 1.0 / r;
+      const double enx = delx * rinv;
+      const double eny = dely * rinv;
+      const double enz = delz * rinv;
+
+      double mi = mi0;
+      double mj = rmass[j];
+      if (mass_rigid) {
+        if (mass_rigid[i] > 0.0) mi = mass_rigid[i];
+        if (mass_rigid[j] > 0.0) mj = mass_rigid[j];
+      }
+      double meff = mi * mj / (mi + mj);
+      if (freeze_bit) {
+        if (mask[i] & freeze_bit) meff = mj;
+        if (mask[j] & freeze_bit) meff = mi;
+      }
+
+      // surface model default
+      const double vr1 = vxi - v[3 * j];
+      const double vr2 = vyi - v[3 * j + 1];
+      const double vr3 = vzi - v[3 * j + 2];
+      const double vn = vr1 * enx + vr2 * eny + vr3 * enz;
+      const double deltan = radsum - r;
+
+      // normal model hooke/stiffness (absolute_damping off, limitForce off)
+      const int k = uniform ? nt + 1 : itype * nt + type[j];
+      const double gamman = meff * (uniform ? gamman_all : gamman_[k]);
+      const double Fn_damping = -gamman * vn;
+      const double Fn_contact = (uniform ? kn_all : kn_[k]) * deltan;
+      const double Fn = Fn_damping + Fn_contact;
+      double fx = Fn * enx;
+      double fy = Fn * eny;
+
+      // tangential model no_history (tangential_damping on): velocity damping
+      // capped by Coulomb; zero when gammat = 0 (the project's frictionless contacts)
+      if (tangential && gammat_[itype * nt + type[j]] != 0.0) {
+        const int kt = itype * nt + type[j];
+        const double vt1 = vr1 - vn * enx;
+        const double vt2 = vr2 - vn * eny;
+        const double vt3 = vr3 - vn * enz;
+        const double cri = radi - 0.5 * deltan;
+        const double crj = radj - 0.5 * deltan;
+        const double *oi = omega + 3 * i;
+        const double *oj = omega + 3 * j;
+        const double wr1 = (cri * oi[0] + crj * oj[0]) * rinv;
+        const double wr2 = (cri * oi[1] + crj * oj[1]) * rinv;
+        const double wr3 = (cri * oi[2] + crj * oj[2]) * rinv;
+        const double vtr1 = vt1 - (delz * wr2 - dely * wr3);
+        const double vtr2 = vt2 - (delx * wr3 - delz * wr1);
+        const double vtr3 = vt3 - (dely * wr1 - delx * wr2);
+        const double vrel = sqrt(vtr1 * vtr1 + vtr2 * vtr2 + vtr3 * vtr3);
+        const double Ft_friction = xmu_[kt] * fabs(Fn);
+        const double gammat = meff * gammat_[kt];
+        const double g = Ft_friction < gammat * vrel ? Ft_friction / vrel : gammat;
+        fx += -g * vtr1;
+        fy += -g * vtr2;
+      }
+
+      // Pair::ev_tally_xyz, vatom part: (1/2) del_a f_a to i and to j
+      const double hxx = 0.5 * (delx * fx);
+      const double hyy = 0.5 * (dely * fy);
+      wxx += hxx;
+      wyy += hyy;
+      if (newton_pair || j < nlocal) {
+        w[2 * j] += hxx;
+        w[2 * j + 1] += hyy;
+      }
+    }
+    w[2 * i] = wxx;
+    w[2 * i + 1] = wyy;
+  }
+
+  if (newton_pair) comm->reverse_comm_fix(this);
+
+  // as compute stress/atom: stress[i][k] = vatom[i][k] * (-nktv2p), the same product
+  const double nktv2p = -force->nktv2p;
+  for (int i = 0; i < nlocal; i++) {
+    w[2 * i] *= nktv2p;
+    w[2 * i + 1] *= nktv2p;
+  }
+}
+
+int FixPlateFriction::pack_reverse_comm(int n, int first, double *buf)
+{
+  int m = 0;
+  for (int i = first; i < first + n; i++) {
+    buf[m++] = virial_[i][0];
+    buf[m++] = virial_[i][1];
+  }
+  return 2;
+}
+
+void FixPlateFriction::unpack_reverse_comm(int n, int *list, double *buf)
+{
+  int m = 0;
+  for (int k = 0; k < n; k++) {
+    const int j = list[k];
+    virial_[j][0] += buf[m++];
+    virial_[j][1] += buf[m++];
   }
 }
 
@@ -376,7 +725,7 @@ double FixPlateFriction::compute_vector(int n)
 
 double FixPlateFriction::memory_usage()
 {
-  return (double) atom->nmax * NCOLS * sizeof(double);
+  return (double) atom->nmax * NCOLS * sizeof(double) + (double) nmax_virial_ * 2 * sizeof(double);
 }
 
 void FixPlateFriction::grow_arrays(int nmax)
