@@ -1,5 +1,7 @@
 """``heleshaw analyze RUN_DIR`` and ``heleshaw plot RUN_DIR``: the measures and figures of a
-run folder, recomputed from its saved snapshots, with other thresholds if asked.
+run folder. ``analyze`` recomputes the measures from its saved snapshots, with other thresholds
+if asked; ``plot`` draws from the measures the run recorded (timeseries.csv) and the snapshots
+the maps show, and measures every snapshot again only with thresholds other than the run's.
 
 Thresholds come, in increasing priority, from the defaults of MeasureParams, the run's
 ``config.toml`` table ``[measure]`` (if any), ``--params FILE.toml`` (a ``[measure]`` table

@@ -104,7 +104,27 @@ enum { COL_PPAR = 0, COL_FX, COL_FY, COL_BOUND, COL_SLIDING, NCOLS };
 // global vector entries
 enum { TOT_SLIDING = 0, TOT_STUCK, TOT_FRICTION, TOT_BOUND };
 
-/* ---------------------------------------------------------------------- */
+/* ----------------------------------------------------------------------
+   keyword parsing helpers (each stops with a message naming the keyword)
+------------------------------------------------------------------------- */
+
+/* The value of the keyword at arg[iarg]; a keyword given twice is an error, not
+   "the last one wins": in a generated command line a repeated keyword is a bug that
+   would silently change the physics. */
+const char *FixPlateFriction::keyword_value(int narg, char **arg, int iarg, int &given)
+{
+  char msg[256];
+  if (given) {
+    snprintf(msg, sizeof(msg), "keyword '%s' given twice", arg[iarg]);
+    error->fix_error(FLERR, this, msg);
+  }
+  given = 1;
+  if (iarg + 1 >= narg) {
+    snprintf(msg, sizeof(msg), "keyword '%s' needs a value", arg[iarg]);
+    error->fix_error(FLERR, this, msg);
+  }
+  return arg[iarg + 1];
+}
 
 /* A keyword's number, strictly: a decimal floating-point literal (digits,
    sign, point, exponent) that strtod reads to its end and that is finite.
@@ -112,7 +132,7 @@ enum { TOT_SLIDING = 0, TOT_STUCK, TOT_FRICTION, TOT_BOUND };
    "infinity", none of which a user means as a friction coefficient or a
    gap; LAMMPS's own Force::numeric() checks the same character set, but
    stops with a message that does not name the fix or the keyword. */
-static double parse_number(Error *error, Fix *fix, const char *key, const char *value)
+double FixPlateFriction::parse_number(const char *key, const char *value)
 {
   int decimal = value[0] != '\0';
   for (const char *c = value; *c; c++)
@@ -123,14 +143,27 @@ static double parse_number(Error *error, Fix *fix, const char *key, const char *
   if (!decimal || end == value || *end != '\0' || !(d == d) || fabs(d) > 1e300) {
     char msg[256];
     snprintf(msg, sizeof(msg), "value of '%s' must be a number (decimal), got '%s'", key, value);
-    error->fix_error(FLERR, fix, msg);
+    error->fix_error(FLERR, this, msg);
   }
   return d;
 }
 
+double FixPlateFriction::parse_nonnegative(const char *key, const char *value)
+{
+  const double d = parse_number(key, value);
+  if (d < 0.0) {
+    char msg[256];
+    snprintf(msg, sizeof(msg), "'%s' must be >= 0, got %s", key, value);
+    error->fix_error(FLERR, this, msg);
+  }
+  return d;
+}
+
+/* ---------------------------------------------------------------------- */
+
 FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   Fix(lmp, narg, arg),
-  gamma_(-1.0), lambda_(-1.0), gap_(-1.0), gravity_(9.81), every_(1), sphere_(0),
+  gamma_(-1.0), lambda_(-1.0), gap_(-1.0), gravity_(9.81), gravity_given_(0), every_(1), sphere_(0),
   id_stress_(NULL), own_stress_(0), own_virial_(0), stress_(NULL),
   list_(NULL), pair_(NULL), virial_(NULL), nmax_virial_(0),
   ntypes_(0), kn_(NULL), gamman_(NULL), gammat_(NULL), xmu_(NULL), tangential_(0), uniform_(0),
@@ -140,32 +173,34 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   if (domain->dimension != 2)
     error->fix_error(FLERR, this, "requires dimension 2 (plates normal to z)");
 
-  // A keyword given twice is an error, not "the last one wins": in a generated
-  // command line a repeated keyword is a bug that would silently change the physics.
-  static const char *keywords[] = {"gamma", "lambda", "gap", "gravity", "stress", "every", "volume"};
-  const int nkeywords = (int) (sizeof(keywords) / sizeof(keywords[0]));
-  int seen[sizeof(keywords) / sizeof(keywords[0])] = {0};
+  // keyword/value pairs: one if/else-if chain, an unknown keyword at its end
+  int given_gamma = 0, given_lambda = 0, given_gap = 0, given_stress = 0, given_every = 0, given_volume = 0;
   int iarg = 3;
   while (iarg < narg) {
     const char *key = arg[iarg];
-    int ikey = 0;
-    while (ikey < nkeywords && strcmp(key, keywords[ikey]) != 0) ikey++;
-    if (ikey == nkeywords) {
-      snprintf(msg, sizeof(msg),
-               "unknown keyword '%s' (expected gamma, lambda, gap, gravity, stress, every or volume)", key);
-      error->fix_error(FLERR, this, msg);
-    }
-    if (seen[ikey]) {
-      snprintf(msg, sizeof(msg), "keyword '%s' given twice", key);
-      error->fix_error(FLERR, this, msg);
-    }
-    seen[ikey] = 1;
-    if (iarg + 1 >= narg) {
-      snprintf(msg, sizeof(msg), "keyword '%s' needs a value", key);
-      error->fix_error(FLERR, this, msg);
-    }
-    const char *value = arg[iarg + 1];
-    if (strcmp(key, "every") == 0) {
+    if (strcmp(key, "gamma") == 0) {
+      gamma_ = parse_nonnegative(key, keyword_value(narg, arg, iarg, given_gamma));
+    } else if (strcmp(key, "lambda") == 0) {
+      lambda_ = parse_nonnegative(key, keyword_value(narg, arg, iarg, given_lambda));
+    } else if (strcmp(key, "gap") == 0) {
+      const char *value = keyword_value(narg, arg, iarg, given_gap);
+      gap_ = parse_number(key, value);
+      if (!(gap_ > 0.0)) {
+        snprintf(msg, sizeof(msg), "'gap' must be > 0, got %s", value);
+        error->fix_error(FLERR, this, msg);
+      }
+    } else if (strcmp(key, "gravity") == 0) {
+      gravity_ = parse_nonnegative(key, keyword_value(narg, arg, iarg, gravity_given_));
+    } else if (strcmp(key, "stress") == 0) {
+      const char *value = keyword_value(narg, arg, iarg, given_stress);
+      if (strcmp(value, "own") == 0) {
+        own_virial_ = 1;            // the fix's own pass (compute_own_virial)
+      } else {
+        id_stress_ = new char[strlen(value) + 1];
+        strcpy(id_stress_, value);
+      }
+    } else if (strcmp(key, "every") == 0) {
+      const char *value = keyword_value(narg, arg, iarg, given_every);
       char *end = NULL;
       long n = strtol(value, &end, 10);
       if (end == value || *end != '\0' || n < 1 || n > 1000000) {
@@ -174,31 +209,17 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
       }
       every_ = (int) n;
     } else if (strcmp(key, "volume") == 0) {
+      const char *value = keyword_value(narg, arg, iarg, given_volume);
       if (strcmp(value, "column") == 0) sphere_ = 0;
       else if (strcmp(value, "sphere") == 0) sphere_ = 1;
       else {
         snprintf(msg, sizeof(msg), "'volume' must be column or sphere, got '%s'", value);
         error->fix_error(FLERR, this, msg);
       }
-    } else if (strcmp(key, "stress") == 0) {
-      if (strcmp(value, "own") == 0) {
-        own_virial_ = 1;            // the fix's own pass (compute_own_virial)
-      } else {
-        delete [] id_stress_;
-        id_stress_ = new char[strlen(value) + 1];
-        strcpy(id_stress_, value);
-      }
     } else {
-      double d = parse_number(error, this, key, value);
-      if (strcmp(key, "gamma") == 0) gamma_ = d;
-      else if (strcmp(key, "lambda") == 0) lambda_ = d;
-      else if (strcmp(key, "gap") == 0) gap_ = d;
-      else gravity_ = d;
-      if (d < 0.0 || (strcmp(key, "gap") == 0 && d == 0.0)) {
-        snprintf(msg, sizeof(msg), "'%s' must be %s, got %s", key,
-                 strcmp(key, "gap") == 0 ? "> 0" : ">= 0", value);
-        error->fix_error(FLERR, this, msg);
-      }
+      snprintf(msg, sizeof(msg),
+               "unknown keyword '%s' (expected gamma, lambda, gap, gravity, stress, every or volume)", key);
+      error->fix_error(FLERR, this, msg);
     }
     iarg += 2;
   }
@@ -307,8 +328,17 @@ void FixPlateFriction::init()
     }
   }
 
-  // the setup() force computation of this run needs the per-atom virial
-  if (stress_) request_virial_on(update->ntimestep);
+  // The default gravity is in m/s^2: with other units the weight term m g of the bound
+  // would be wrong by the unit conversion, silently. Give it in the units of the run.
+  if (!gravity_given_ && strcmp(update->unit_style, "si") != 0) {
+    snprintf(msg, sizeof(msg), "the default gravity 9.81 is in m/s^2 (units si), but the units "
+             "are '%s': give keyword gravity in length/time^2 of these units", update->unit_style);
+    error->fix_error(FLERR, this, msg);
+  }
+
+  // The setup() force computation of this run needs the per-atom virial on this step:
+  // Modify::init() asks for it itself (addstep_compute_all(ntimestep) once the fixes'
+  // init() have run, for every compute that stores the steps it is called on).
 }
 
 /* ----------------------------------------------------------------------
@@ -403,48 +433,50 @@ void FixPlateFriction::init_list(int /*id*/, NeighList *ptr)
 
 /* ---------------------------------------------------------------------- */
 
-void FixPlateFriction::request_virial_on(bigint step)
+double **FixPlateFriction::refresh_stress()
 {
-  // Pair styles tally the per-atom virial only on steps a compute asked for. This
-  // tally is most of the cost of the fix, hence keyword every: ask for the next step
-  // on which the stress is refreshed (not with 'stress own', which needs no tally).
-  if (step % every_) step += every_ - step % every_;
-  stress_->addstep(step);
+  if (!stress_) {
+    compute_own_virial();
+    return virial_;
+  }
+  // LIGGGHTS's protocol for a compute that a fix invokes (as fix ave/atom, ave/time do):
+  // clear the computes' invoked flags, invoke it unless invoked already, then ask for the
+  // next step on which it is needed. Pair styles tally the per-atom virial only on steps
+  // a compute asked for; this tally is most of the cost of the fix, hence keyword every:
+  // the next step asked for is the next one with a fresh stress.
+  modify->clearstep_compute();
+  if (!(stress_->invoked_flag & INVOKED_PERATOM)) {
+    stress_->compute_peratom();
+    stress_->invoked_flag |= INVOKED_PERATOM;
+  }
+  bigint next = update->ntimestep + 1;
+  if (next % every_) next += every_ - next % every_;
+  modify->addstep_compute(next);
+  return stress_->array_atom;
 }
 
 /* ---------------------------------------------------------------------- */
 
 void FixPlateFriction::setup(int /*vflag*/)
 {
-  apply(0.5 * update->dt, 1);
-  if (stress_) request_virial_on(update->ntimestep + 1);
+  apply(0.5 * update->dt, refresh_stress());
 }
 
 /* ---------------------------------------------------------------------- */
 
 void FixPlateFriction::post_force(int /*vflag*/)
 {
-  apply(update->dt, update->ntimestep % every_ == 0);
-  if (stress_) request_virial_on(update->ntimestep + 1);
+  apply(update->dt, update->ntimestep % every_ == 0 ? refresh_stress() : NULL);
 }
 
-/* ---------------------------------------------------------------------- */
+/* ----------------------------------------------------------------------
+   s: per-atom pair stress x volume, s[i][0], s[i][1] = -nktv2p sum_j (1/2) r_ij,a F_ij,a
+   (a = x, y) over the contacts of i, from the compute stress/atom or the own pass; NULL
+   between refreshes (keyword every): each grain's last P_par is used
+------------------------------------------------------------------------- */
 
-void FixPlateFriction::apply(double dt_kick, int fresh_stress)
+void FixPlateFriction::apply(double dt_kick, double **s)
 {
-  // per-atom pair stress x volume: s[i][0], s[i][1] = -nktv2p sum_j (1/2) r_ij,a F_ij,a
-  // (a = x, y) over the contacts of i, from the compute stress/atom or the own pass
-  double **s = NULL;
-  if (fresh_stress) {
-    if (stress_) {
-      if (stress_->invoked_peratom != update->ntimestep) stress_->compute_peratom();
-      s = stress_->array_atom;
-    } else {
-      compute_own_virial();
-      s = virial_;
-    }
-  }
-
   double **v = atom->v;
   double **f = atom->f;
   const double *radius = atom->radius;

@@ -47,6 +47,7 @@ class FixPlateFriction : public Fix {
   double lambda_;       // Janssen ratio normal/in-plane stress [-]
   double gap_;          // plate gap d [length]
   double gravity_;      // gravity normal to the plates [length/time^2]
+  int gravity_given_;   // 1 if keyword gravity was given (else 9.81, units si only)
   int every_;           // refresh the stress every this many steps
   int sphere_;          // V_a of eq. (5): 0 column pi r^2 d, 1 sphere (4/3) pi r^3
 
@@ -72,8 +73,11 @@ class FixPlateFriction : public Fix {
   double totals_all_[4];
   int totals_reduced_;
 
-  void apply(double dt_kick, int fresh_stress);
-  void request_virial_on(bigint step);
+  const char *keyword_value(int narg, char **arg, int iarg, int &given);
+  double parse_number(const char *key, const char *value);
+  double parse_nonnegative(const char *key, const char *value);
+  double **refresh_stress();
+  void apply(double dt_kick, double **s);
   void init_own_virial();
   void read_pair_property(const char *name, double *table);
   void compute_own_virial();
@@ -86,39 +90,84 @@ class FixPlateFriction : public Fix {
 
 /* ERROR/WARNING messages:
 
-E: Illegal fix plate_friction command
+Every message is printed as "ERROR: Fix plate_friction (id ID): " followed by the
+text below (error->fix_error), in which %s stands for the value named: the keyword,
+the value given, a compute or fix ID, a style. The list is the .cpp's, message for
+message (tests/unit/test_fix_messages.py fails when the two drift apart).
 
-An argument is missing or malformed; the message names it.
-
-E: Fix plate_friction requires dimension 2
+E: requires dimension 2 (plates normal to z)
 
 The friction acts in the x-y plane of a 2D layer between plates normal to z.
 
-E: Fix plate_friction requires atom attributes radius, rmass
+E: unknown keyword '%s' (expected gamma, lambda, gap, gravity, stress, every or volume)
 
-Use atom_style sphere.
+E: keyword '%s' given twice
 
-E: Fix plate_friction must come after every other fix that adds forces
+A repeated keyword is an error, not "the last one wins": in a generated command
+line it is a bug that would silently change the physics.
 
-It is the last force on the grain: it bounds the sum of all other in-plane
-forces. Define it after fix wall/gran, fix addforce, fix external, ...
+E: keyword '%s' needs a value
 
-E: Could not find fix plate_friction stress compute ID
+E: value of '%s' must be a number (decimal), got '%s'
 
-The compute named with keyword stress does not exist.
+gamma, lambda, gap and gravity are read strictly: digits, sign, point and exponent
+only (0.25, 1e-3), so that 0x10, inf or nan is this error, not 16 or infinity.
 
-E: Fix plate_friction stress compute must be of style stress/atom
+E: '%s' must be >= 0, got %s
 
-E: Fix plate_friction: 'stress own' computes the contact stress itself only for pair_style gran model hooke/stiffness tangential no_history
+For gamma, lambda and gravity.
 
-With 'stress own' the fix computes the contact virial itself with the force
-law of that contact model (no cohesion, no rolling friction). With any other
-pair style leave out keyword stress (the fix then creates its own compute
-stress/atom pair) or use keyword stress ID of a compute stress/atom.
+E: 'gap' must be > 0, got %s
 
-E: Fix plate_friction needs the contact parameter ... of model hooke/stiffness for 'stress own'
+E: 'every' must be an integer >= 1, got '%s'
 
-'stress own' reads kn, gamman, gammat and coefficientFriction from their
-fix property/global peratomtypepair.
+E: 'volume' must be column or sphere, got '%s'
+
+E: missing required keyword 'gamma'
+
+E: missing required keyword 'lambda'
+
+E: missing required keyword 'gap'
+
+gamma, lambda and gap have no default.
+
+E: requires atom attributes radius and rmass (atom_style sphere)
+
+E: stress compute '%s' does not exist
+
+The compute named with keyword stress is not defined (checked at the start of
+every run).
+
+E: compute '%s' must be of style stress/atom, not %s
+
+E: must be the last fix that adds forces, but fix '%s' (style %s) is defined after it; define fix plate_friction after it
+
+The friction is the last force on the grain: it bounds the sum of all other
+in-plane forces. Define it after fix wall/gran, fix addforce, fix external, ...;
+only fix enforce2d may follow it.
+
+E: the default gravity 9.81 is in m/s^2 (units si), but the units are '%s': give keyword gravity in length/time^2 of these units
+
+Without keyword gravity the weight term of the bound uses 9.81, which is right only
+with units si (m/s^2); with any other units give the component of gravity normal to
+the plates explicitly, in length/time^2 of those units (0.0 for plates standing
+vertical).
+
+E: 'stress own' computes the contact stress itself only for pair_style gran model hooke/stiffness tangential no_history (no cohesion, no rolling friction); for another pair style leave out keyword stress (the fix's compute stress/atom) or use keyword 'stress ID' of a compute stress/atom
+
+With 'stress own' the fix computes the contact virial itself with the force law of
+that contact model. With any other pair style leave out keyword stress (the fix then
+creates its own compute stress/atom pair) or use keyword stress ID of a compute
+stress/atom.
+
+E: needs the contact parameter '%s' (fix property/global %s peratomtypepair) of model hooke/stiffness for 'stress own'
+
+'stress own' reads kn, gamman, gammat and coefficientFriction from their fix
+property/global peratomtypepair.
+
+E: internal error: no neighbour list
+
+'stress own' was evaluated before LIGGGHTS gave the fix its neighbour list: a bug,
+not an input error.
 
 */

@@ -10,8 +10,8 @@ Public API
 - ``write_json_atomic(path, obj)``.
 - ``coupling.io.folders.check_creatable(path, flag)``: an ``--out`` refused before any work
   if it cannot be made (a file, /proc, read-only), in one line.
-- ``write_figures(run_dir, snaps, mfields, rows, summary)``; ``analyze_run``, ``plot_run``
-  (recompute from a run folder).
+- ``write_figures(run_dir, snaps, mfields, rows, summary)``; ``analyze_run`` (recompute the
+  measures of a run folder), ``plot_run`` (its figures, from the measures the run recorded).
 """
 
 from coupling.io.atomic import write_json_atomic, write_text_atomic

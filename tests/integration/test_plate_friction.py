@@ -177,6 +177,31 @@ run 1
     assert proc.returncode != 0 and "fix 'late' (style addforce) is defined after it" in out, out
 
 
+@pytest.mark.parametrize("units, gravity, error", [
+    ("cgs", "", "the default gravity 9.81 is in m/s^2 (units si), but the units are 'cgs': give keyword gravity"),
+    ("cgs", "gravity 981.0", None),
+    ("si", "", None),
+])
+def test_default_gravity_needs_units_si(tmp_path, units, gravity, error):
+    """Without keyword gravity the fix uses 9.81, m/s^2: with other units it stops at the
+    start of the run instead of bounding the friction with a weight off by the unit factor."""
+    with open_scene(tmp_path, [0.0], [0.0], R):   # writes scene.data
+        pass
+    layer = LAYER_SCRIPT.read_text()
+    for old, new in (("units           si", f"units           {units}"), ("gravity ${gravity_m_s2} ", gravity + " ")):
+        assert layer.count(old) == 1, old
+        layer = layer.replace(old, new)
+    script = tmp_path / "units.in"
+    script.write_text(f"variable data_file string {tmp_path / 'scene.data'}\n{layer}\nrun 1\n")
+    proc = subprocess.run([sys.executable, "-m", "coupling.cli", "liggghts", str(script)],
+                          capture_output=True, text=True, errors="replace", cwd=tmp_path, timeout=120)
+    out = proc.stdout + proc.stderr
+    if error is None:
+        assert proc.returncode == 0 and "ERROR" not in out, out
+    else:
+        assert proc.returncode != 0 and "ERROR: Fix plate_friction (id fric)" in out and error in out, out
+
+
 def test_error_reaches_user_when_screen_is_off(tmp_path):
     code = (
         "from coupling.engine import Liggghts\n"

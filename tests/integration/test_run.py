@@ -94,6 +94,29 @@ def test_gas_budget_closes_while_grains_move_and_intervals_vary(tmp_path, tiny_p
     assert np.all(np.abs(ts["gas_excess_m3"]) < 1e-4 * gas_in), ts["gas_excess_m3"]
 
 
+def test_figures_are_drawn_from_the_recorded_measures(tmp_path, tiny_packing, monkeypatch):
+    """The figures at the end of a run come from its timeseries.csv (and the four snapshots
+    the maps show), not from measuring every snapshot again: the record is found (the
+    config.toml thresholds are the run's), holds the measures of every snapshot to the last
+    digit, and the figures are the same bytes as when every snapshot is measured."""
+    from coupling.io import run as run_mod
+    from coupling.io.snapshots import snapshot_paths
+    result, run_dir, case = run_case(tmp_path, tiny_packing, injection={"overpressure_pa": 70.0, "duration_s": 0.01},
+                                     output={"figures": True, "snapshot_every_s": 0.001})
+    figures = {p.name: p.read_bytes() for p in sorted((run_dir / "figures").iterdir())}
+    assert len(figures) == 6 and not (run_dir / "analysis").exists()
+    paths = snapshot_paths(run_dir)
+    recorded = run_mod.recorded_measures(run_dir, case.measure, paths)
+    assert recorded is not None and len(recorded) == len(paths) == 11
+    measured, _, _ = run_mod._measure_snapshots(paths, case.measure, set())
+    # (n_grains, n_removed of timeseries.csv are the run's counts, not the measure's: no figure uses them)
+    for a, b in zip(recorded, measured):
+        assert all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in a if k not in ("n_grains", "n_removed"))
+    monkeypatch.setattr(run_mod, "recorded_measures", lambda *a, **k: None)
+    run_mod.plot_run(run_dir, case.measure)
+    assert {p.name: p.read_bytes() for p in sorted((run_dir / "figures").iterdir())} == figures
+
+
 def test_same_case_and_seed_give_the_same_summary_twice(tmp_path, tiny_packing):
     kw = dict(injection={"overpressure_pa": 70.0, "duration_s": 0.01})
     a, _, _ = run_case(tmp_path / "a", tiny_packing, **kw)

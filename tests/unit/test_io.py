@@ -148,6 +148,124 @@ def test_plot_cli_writes_figures(demo_run):
         assert img.shape[0] > 300 and img.std() > 0.05, n     # not blank
 
 
+MEASURE_KEYS = ("t_s", "regime", "breakthrough", "r_i_m", "r_c_m", "r_d_m", "r_front_m", "A_i_m2", "A_c_m2", "k")
+
+
+def _as_recorded(run_dir, params):
+    """Give a demo folder what ``heleshaw run`` records: timeseries.csv with the measures of
+    every snapshot (the run's writer, its columns) and config.toml with the thresholds."""
+    from coupling.io.run import MEASURE_COLUMNS, _measure_snapshots
+    from coupling.io.snapshots import snapshot_paths
+    from coupling.io.timeseries import write_timeseries
+    from coupling.measure import MEASURE_UNITS
+    rows, _, _ = _measure_snapshots(snapshot_paths(run_dir), params, set())
+    write_timeseries(run_dir / "timeseries.csv", rows, columns=MEASURE_COLUMNS + ["wall_s"],
+                     units=MEASURE_UNITS | {"wall_s": "s"})
+    (run_dir / "config.toml").write_text(
+        "[measure]\n" + "".join(f"{k} = {v!r}\n" for k, v in params.to_dict().items()))
+    return rows
+
+
+def _figure_bytes(run_dir):
+    return {p.name: p.read_bytes() for p in sorted((run_dir / "figures").iterdir())}
+
+
+def test_plot_draws_from_the_recorded_measures(tmp_path, monkeypatch):
+    """plot_run reads the measures the run recorded instead of measuring every snapshot again:
+    the regions of the (up to) four snapshots the maps show are all it computes, and only
+    those snapshots are read whole; what it draws is what measuring every snapshot gives
+    (the same bytes of the figures on a real run: tests/integration/test_run.py). Other
+    thresholds than the run's and it measures them all, as before; no analysis/ folder
+    is written either way."""
+    from coupling.io import run as run_mod
+    from coupling.io.demo import write_demo_run
+    from coupling.measure import MeasureParams, Measurer
+    run_dir = write_demo_run(tmp_path / "demo")
+    params = MeasureParams()
+    measured = _as_recorded(run_dir, params)
+    recorded = run_mod.recorded_measures(run_dir, params)
+    assert recorded is not None and len(recorded) == len(measured) == 7
+    # the run's numbers, to the last digit and type
+    assert _same(recorded, [{k: row[k] for k in recorded[0]} for row in measured])
+
+    calls = {"fields": 0, "read": 0}
+    drawn = []
+    fields, read = Measurer.fields, run_mod.read_snapshot
+    monkeypatch.setattr(Measurer, "fields", lambda self, s: (calls.__setitem__("fields", calls["fields"] + 1),
+                                                             fields(self, s))[1])
+    monkeypatch.setattr(run_mod, "read_snapshot", lambda p: (calls.__setitem__("read", calls["read"] + 1),
+                                                             read(p))[1])
+    monkeypatch.setattr(run_mod, "write_figures", lambda *a, **k: drawn.append((a, k)) or [])
+    run_mod.plot_run(run_dir, params)
+    assert calls == {"fields": 4, "read": 4}                 # map_indices(7) = [0, 2, 4, 6]
+    calls.update(fields=0, read=0)
+    run_mod.plot_run(run_dir, MeasureParams(compaction_rel=0.03))   # not the run's thresholds
+    assert calls == {"fields": 7, "read": 7}
+    monkeypatch.setattr(run_mod, "recorded_measures", lambda *a, **k: None)
+    run_mod.plot_run(run_dir, params)
+    assert not (run_dir / "analysis").exists()
+
+    (_, snaps, mfs, rows, summary), (_, snaps2, mfs2, rows2, summary2) = drawn[0][0], drawn[2][0]
+    assert [s.index for s in snaps] == [s.index for s in snaps2] == [0, 2, 4, 6]
+    assert _same([mf.values for mf in mfs], [mf.values for mf in mfs2])
+    assert all(np.array_equal(a.front, b.front) and np.array_equal(a.empty, b.empty)
+               and np.array_equal(a.compacted, b.compacted) for a, b in zip(mfs, mfs2))
+    assert _same([{k: r[k] for k in MEASURE_KEYS} for r in rows], [{k: r[k] for k in MEASURE_KEYS} for r in rows2])
+    assert _same(summary, {k: summary2[k] for k in summary})
+
+
+def _same(a, b):
+    """Equal to the last digit (NaN equal to NaN), containers compared element by element."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float) and a != a and b != b:
+        return True
+    return type(a) is type(b) and a == b
+
+
+@pytest.mark.parametrize("breaks", ["no timeseries", "a row missing", "another time", "no config",
+                                    "other thresholds in config", "a measure column missing"])
+def test_a_record_that_is_not_the_snapshots_measures_is_not_used(tmp_path, breaks):
+    from coupling.io.run import recorded_measures
+    from coupling.io.timeseries import read_timeseries, write_timeseries
+    from coupling.measure import MeasureParams
+    run_dir = small_run(tmp_path)
+    params = MeasureParams()
+    _as_recorded(run_dir, params)
+    assert recorded_measures(run_dir, params) is not None
+    ts = run_dir / "timeseries.csv"
+    lines = ts.read_text().splitlines(keepends=True)
+    if breaks == "no timeseries":
+        ts.unlink()
+    elif breaks == "a row missing":
+        ts.write_text("".join(lines[:-1]))
+    elif breaks == "another time":
+        d = read_timeseries(ts)
+        rows = [{k: d[k][i] for k in d if k != "_units"} for i in range(len(d["t_s"]))]
+        rows[1]["t_s"] += 1e-9
+        write_timeseries(ts, rows, units=d["_units"])
+    elif breaks == "no config":
+        (run_dir / "config.toml").unlink()
+    elif breaks == "other thresholds in config":
+        (run_dir / "config.toml").write_text("[measure]\ncompaction_rel = 0.05\n")
+    else:
+        head = lines[0].split(",")
+        keep = [i for i, h in enumerate(head) if not h.startswith("A_c_m2")]
+        ts.write_text("".join(",".join(line.rstrip("\n").split(",")[i] for i in keep) + "\n" for line in lines))
+    assert recorded_measures(run_dir, params) is None
+
+
+def small_run(tmp_path, n=3):
+    """A run folder of n small snapshots (grains moving outward a little)."""
+    for k in range(n):
+        s = small_snapshot(n=40, seed=0, t=0.01 * k)
+        s["x_m"] = s["x_m"] * (1 + 0.01 * k)
+        write_snapshot(tmp_path, k, **s)
+    return tmp_path
+
+
 # --- issue 12: output folders and snapshots read back (command lines: tests/integration/test_bad_input.py)
 
 def test_check_creatable_leaves_nothing_behind(tmp_path):

@@ -1,0 +1,133 @@
+"""fix plate_friction's header lists its error messages (``E:`` lines, LAMMPS's form) exactly
+as the .cpp raises them: every message of an ``error->...()`` call in the .cpp is an ``E:``
+(or, for ``error->warning``, ``W:``) line of the header, and every such line is a message of
+the .cpp. A message built with snprintf is compared as its format string (``%s`` kept).
+
+Run alone as a script it prints the messages of the .cpp, one per line, in the header's form.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+PLUGIN = Path(__file__).resolve().parents[2] / "fix_plate_friction"
+CPP = PLUGIN / "fix_plate_friction.cpp"
+HEADER = PLUGIN / "fix_plate_friction.h"
+
+_TOKENS = re.compile(r'//[^\n]*|/\*.*?\*/|"(?:\\.|[^"\\\n])*"|\'(?:\\.|[^\'\\\n])*\'', re.S)
+_LITERAL = re.compile(r'"(?:\\.|[^"\\])*"|\'(?:\\.|[^\'\\])*\'')
+_CALL = re.compile(r"\berror->(fix_error|all|one|warning)\s*\(")
+_ESCAPES = {"n": "\n", "t": "\t", '"': '"', "'": "'", "\\": "\\"}
+
+
+def _strip_comments(src: str) -> str:
+    """The source with comments blanked out (same length, so offsets keep their meaning)."""
+    return _TOKENS.sub(lambda m: " " * len(m.group()) if m.group().startswith("/") else m.group(), src)
+
+
+def _literal_text(expr: str) -> str | None:
+    """The text of ``expr`` if it is one or more adjacent string literals, else None."""
+    expr = expr.strip()
+    parts, pos = [], 0
+    for m in re.finditer(r'"((?:\\.|[^"\\])*)"', expr):
+        if expr[pos:m.start()].strip():
+            return None
+        parts.append(re.sub(r"\\(.)", lambda e: _ESCAPES.get(e.group(1), "\\" + e.group(1)), m.group(1)))
+        pos = m.end()
+    return "".join(parts) if parts and not expr[pos:].strip() else None
+
+
+def _arguments(code: str, open_paren: int) -> tuple[list[str], int]:
+    """Top-level comma-separated arguments of the call whose '(' is at ``open_paren``."""
+    depth, args, start, i = 0, [], open_paren + 1, open_paren
+    while True:
+        c = code[i]
+        if c in "\"'":                                    # skip a literal whole
+            i = _LITERAL.match(code, i).end() - 1
+        elif c == "(":
+            depth += 1
+        elif c == ")":
+            depth -= 1
+            if depth == 0:
+                args.append(code[start:i])
+                return args, i
+        elif c == "," and depth == 1:
+            args.append(code[start:i])
+            start = i + 1
+        i += 1
+
+
+def cpp_messages(path: Path = CPP) -> dict[str, list[str]]:
+    """{"E": [...], "W": [...]}: the messages of the error->fix_error/all/one/warning calls."""
+    code = _strip_comments(path.read_text())
+    out: dict[str, list[str]] = {"E": [], "W": []}
+    for m in _CALL.finditer(code):
+        args, _ = _arguments(code, m.end() - 1)
+        kind = "W" if m.group(1) == "warning" else "E"
+        n_before = 2 if m.group(1) == "fix_error" else 1        # FLERR (and the fix), then the message
+        assert len(args) == n_before + 1, f"{path}: cannot read the message of {code[m.start():m.end() + 60]!r}"
+        msg = args[-1].strip()
+        text = _literal_text(msg)
+        if text is None:
+            assert re.fullmatch(r"\w+", msg), f"{path}: message {msg!r} is neither a literal nor a buffer"
+            # the buffer's format: the last snprintf(msg, ...) before the call
+            fmts = list(re.finditer(r"\bsnprintf\s*\(\s*" + msg + r"\s*,", code[:m.start()]))
+            assert fmts, f"{path}: no snprintf({msg}, ...) before {code[m.start():m.end() + 40]!r}"
+            fargs, _ = _arguments(code, code.index("(", fmts[-1].start()))
+            text = _literal_text(fargs[2])
+            assert text is not None, f"{path}: the format of snprintf({msg}, ...) is not a literal: {fargs[2]!r}"
+        out[kind].append(text)
+    return out
+
+
+def header_messages(path: Path = HEADER) -> dict[str, list[str]]:
+    """{"E": [...], "W": [...]}: the ``E:`` and ``W:`` lines of the header's message block."""
+    text = path.read_text()
+    start = text.index("/* ERROR/WARNING messages:")
+    block = text[start:text.index("*/", start)]
+    out: dict[str, list[str]] = {"E": [], "W": []}
+    for line in block.splitlines():
+        if line[:3] in ("E: ", "W: "):
+            out[line[0]].append(line[3:])
+    return out
+
+
+def test_header_lists_exactly_the_messages_of_the_code():
+    code, header = cpp_messages(), header_messages()
+    assert code["E"], "no error message found in the .cpp: the extraction is broken"
+    for kind in ("E", "W"):
+        dup = sorted({m for m in header[kind] if header[kind].count(m) > 1})
+        assert not dup, f"{kind}: lines listed twice in {HEADER.name}: {dup}"
+        missing = sorted(set(code[kind]) - set(header[kind]))
+        stale = sorted(set(header[kind]) - set(code[kind]))
+        assert not missing and not stale, (
+            f"{HEADER.name} and {CPP.name} disagree on the {kind}: messages\n"
+            f"  raised in the .cpp, not listed in the header: {missing}\n"
+            f"  listed in the header, raised nowhere: {stale}")
+
+
+def test_extraction_reads_literals_and_formats(tmp_path):
+    """The reader itself: a literal split over lines, a snprintf buffer, a comment that
+    mentions error->all( is ignored, a warning."""
+    src = tmp_path / "x.cpp"
+    src.write_text('''
+  // error->all(FLERR, "not this one");
+  error->fix_error(FLERR, this, "first part, "
+                   "second part");
+  char msg[64];
+  snprintf(msg, sizeof(msg), "value '%s' (%d)", key, f(1, 2));
+  if (x) error->fix_error(FLERR, this, msg);
+  error->warning(FLERR, "a \\"quoted\\" word");
+''')
+    assert cpp_messages(src) == {"E": ["first part, second part", "value '%s' (%d)"],
+                                 "W": ['a "quoted" word']}
+
+
+if __name__ == "__main__":
+    found = cpp_messages()
+    for kind in ("E", "W"):
+        for msg in dict.fromkeys(found[kind]):
+            print(f"{kind}: {msg}")
+    sys.exit(0)
