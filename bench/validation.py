@@ -55,6 +55,7 @@ class Run:
     packing: dict = field(default_factory=dict)      # [packing] keys (own case folder)
     sets: dict = field(default_factory=dict)         # TABLE.KEY -> value (--set)
     cell: dict = field(default_factory=dict)         # [cell] keys (own case folder)
+    branch: str = ""                                 # a copy of another run's folder at a checkpoint
 
     def case_key(self) -> str:
         if not (self.packing or self.cell):
@@ -116,10 +117,25 @@ RUNS = [
     # Janssen stress, a 0.2 s ramp 1.3x): does the weaker layer open a larger cavity?
     Run("Q2_slowfill_2k", "filling with a 0.2 s gravity ramp (0.03 s before), relaxed to rest", 2000, NOSHRINK,
         {**LONG, **SLOW_FILL, "injection.duration_s": 0.08}),
-    Run("Q3_slowfill_3k", "the same at 3 kPa, to breakthrough", 3000, NOSHRINK,
+    Run("Q3_slowfill_3k", "the same at 3 kPa (0.3 s asked, stopped at 0.1 s: nothing moved)", 3000, NOSHRINK,
         {**LONG, **SLOW_FILL, "injection.duration_s": 0.3}),
     # P1 (first grain motion, experiment 0.20 kPa) with the slow filling: from the same kept
     # valve state as Q2/Q3 (no grain leaves the rim after the valve), 30 ms each
+    Run("Q2N_slowfill_2k_new_exchange", "Q2 with the new exchange defaults (no drag cutoff, smoothing confined)", 2000,
+        NOSHRINK, {**LONG, **SLOW_FILL, "injection.duration_s": 0.08, "numerics.drag_rho_min_2d": 0.0,
+                   "numerics.smoothing_confined": True}),
+    # the layer filled at rest holds at 3 kPa: where does it give way? (new exchange defaults)
+    # the paper's own route (IV.B): its stress-free shrunk preparation with gamma calibrated;
+    # gamma = 0.75 (3x the weight friction) had the layer creeping at 30 ms (S3): does it stop?
+    Run("C075_2k", "stress-free (paper IV.B), gamma = 0.75, new exchange defaults, 0.15 s", 2000, PAPER_PREP,
+        {**LONG, **NO_FILL, "friction.gamma": 0.75, "injection.duration_s": 0.15,
+         "numerics.drag_rho_min_2d": 0.0, "numerics.smoothing_confined": True}),
+    Run("R4_slowfill_4k", "slow filling, 4 kPa (new exchange defaults)", 4000, NOSHRINK,
+        {**LONG, **SLOW_FILL, "injection.duration_s": 0.1, "numerics.drag_rho_min_2d": 0.0,
+         "numerics.smoothing_confined": True}),
+    Run("R5_slowfill_5k", "slow filling, 5 kPa (new exchange defaults)", 5000, NOSHRINK,
+        {**LONG, **SLOW_FILL, "injection.duration_s": 0.06, "numerics.drag_rho_min_2d": 0.0,
+         "numerics.smoothing_confined": True}),
     *[Run(f"P1_{p}", f"P1 bracket: {p} Pa, slow filling", float(p), NOSHRINK,
           {**LONG, **SLOW_FILL, "injection.duration_s": 0.03}) for p in (150, 250, 350)],
     # the same question in the 0.15 m cell, at the full-scale 2 kPa's rim gradient (667 Pa)
@@ -186,9 +202,14 @@ def case_folder(runs_dir: Path, run: Run) -> Path:
 
 
 def command(runs_dir: Path, run: Run) -> list[str]:
-    sets = {"injection.overpressure_pa": run.overpressure_pa, **run.sets}
-    cmd = [str(REPO / ".venv" / "bin" / "heleshaw"), "run", str(case_folder(runs_dir, run)),
-           "--out", str(run_dir(runs_dir, run))]
+    if run.branch:          # heleshaw run --branch: only the changes from the checkpoint on
+        sets = dict(run.sets)
+        cmd = [str(REPO / ".venv" / "bin" / "heleshaw"), "run", "--branch", str(runs_dir / run.branch),
+               "--out", str(run_dir(runs_dir, run))]
+    else:
+        sets = {"injection.overpressure_pa": run.overpressure_pa, **run.sets}
+        cmd = [str(REPO / ".venv" / "bin" / "heleshaw"), "run", str(case_folder(runs_dir, run)),
+               "--out", str(run_dir(runs_dir, run))]
     for k, v in sets.items():
         text = ("true" if v else "false") if isinstance(v, bool) else (f'"{v}"' if isinstance(v, str) else repr(v))
         cmd += ["--set", f"{k}={text}"]

@@ -55,7 +55,11 @@ class InjectionParams:
     fill_s : longest DEM time of the standing cell for "filling" [s]; it ends earlier once
         the gravity has reached g and 99 % of the grains move slower than 1 mm/s.
     fill_ramp_s : time over which the in-plane gravity of the standing cell grows from 0 to
-        g [s] (a slow filling: the friction is mobilised as the weight arrives).
+        g [s] (a slow filling: the friction is mobilised as the weight arrives). In the
+        0.15 m cell the stress it leaves converges for ramps of 0.2 s and more (1.32x the
+        Janssen stress at 0.2 s, 1.25x at 0.4 s, 1.96x at 30 ms); at full scale the stacking's
+        own collapse (12 mm) locks in 3x whatever the ramp, but the standing stage ends at
+        rest (docs/validation.md, bench/diag_filling.py).
     """
 
     overpressure_pa: float
@@ -64,8 +68,8 @@ class InjectionParams:
     packing_dir: str | None = None
     stop_when_settled: bool = True
     initial_stress: str = "none"
-    fill_s: float = 0.1
-    fill_ramp_s: float = 0.03
+    fill_s: float = 0.25
+    fill_ramp_s: float = 0.2
 
     def __post_init__(self):
         require_positive(self, "duration_s", "p_atm_pa", "fill_s")
