@@ -48,16 +48,23 @@ def check_branch_overrides(overrides: dict) -> None:
                                 f"the grains or the step count); start a new run instead")
 
 
-def make_branch(src: Path, dst: Path, case_toml: str) -> None:
+def make_branch(src: Path, dst: Path, case_toml: str, duration_s: float) -> None:
     """NEW_DIR from RUN_DIR's checkpoint: the checkpoint, the snapshots it has seen (the
-    measures compare with snapshot 0), the new config.toml. Rank 0 only."""
+    measures compare with snapshot 0), the new config.toml. Rank 0 only; refused before
+    anything is written when NEW_DIR is taken or the duration ends before the checkpoint."""
     import shutil
 
     from coupling.io import write_text_atomic
     from coupling.run import checkpoint
     if dst.exists() and any(dst.iterdir()):
         raise UserError(f"--out {dst}: exists and is not empty")
-    ck_meta = checkpoint.load(src)["meta"]
+    try:
+        ck_meta = checkpoint.load(src)["meta"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise UserError(f"{src}/{checkpoint.FILE}: unreadable checkpoint ({exc})") from None
+    if duration_s <= float(ck_meta["t_s"]):
+        raise UserError(f"--branch: the checkpoint is at t = {float(ck_meta['t_s']):g} s; give a longer "
+                        f"--set injection.duration_s (now {duration_s:g} s)")
     index = int((ck_meta.get("observer") or {}).get("index", 0))
     dst.mkdir(parents=True, exist_ok=True)
     shutil.copy2(src / checkpoint.FILE, dst / checkpoint.FILE)
@@ -93,10 +100,11 @@ def resume_main(args) -> int:
             raise UserError("--branch RUN_DIR takes no CASE and needs --out NEW_DIR")
     elif args.case or args.out:
         raise UserError("--resume RUN_DIR takes no CASE and no --out: the run continues in its own folder")
+    flag = "--branch" if branch else "--resume"
     if not (run_dir / "config.toml").is_file():
-        raise UserError(f"--resume {run_dir}: no config.toml (is this a run folder?)")
+        raise UserError(f"{flag} {run_dir}: no config.toml (is this a run folder?)")
     if not (run_dir / checkpoint.FILE).is_file():
-        raise UserError(f"--resume {run_dir}: no checkpoint ({checkpoint.FILE}); the run wrote none "
+        raise UserError(f"{flag} {run_dir}: no checkpoint ({checkpoint.FILE}); the run wrote none "
                         f"([output] checkpoint_every_s, or it was killed before the first)")
     overrides = parse_overrides(args.set)
     if branch:
@@ -106,7 +114,7 @@ def resume_main(args) -> int:
         err = None
         if rank == 0:
             try:
-                make_branch(src, run_dir, case.to_toml())
+                make_branch(src, run_dir, case.to_toml(), case.injection.duration_s)
             except UserError as exc:
                 err = str(exc)
         err = comm.bcast(err, root=0)

@@ -205,3 +205,6 @@ def test_branch_without_changes_is_the_resumed_run_and_with_changes_another(tmp_
     bad = _cli("run", "--branch", str(src), "--out", str(tmp_path / "bad"), "--set", "numerics.cell_size_m=0.0005")
     assert bad.returncode == 2 and "cannot change numerics.cell_size_m" in bad.stderr
     assert not (tmp_path / "bad").exists()
+    short = _cli("run", "--branch", str(src), "--out", str(tmp_path / "short"), "--set", "injection.duration_s=0.001")
+    assert short.returncode == 2 and "give a longer" in short.stderr
+    assert not (tmp_path / "short").exists()
