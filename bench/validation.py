@@ -121,13 +121,13 @@ RUNS = [
         {**LONG, **SLOW_FILL, "injection.duration_s": 0.3}),
     # P1 (first grain motion, experiment 0.20 kPa) with the slow filling: from the same kept
     # valve state as Q2/Q3 (no grain leaves the rim after the valve), 30 ms each
-    Run("Q2N_slowfill_2k_new_exchange", "Q2 with the new exchange defaults (no drag cutoff, smoothing confined)", 2000,
-        NOSHRINK, {**LONG, **SLOW_FILL, "injection.duration_s": 0.08, "numerics.drag_rho_min_2d": 0.0,
-                   "numerics.smoothing_confined": True}),
     # the layer filled at rest holds at 3 kPa: where does it give way? (new exchange defaults)
     # the paper's own route (IV.B): its stress-free shrunk preparation with gamma calibrated;
     # gamma = 0.75 (3x the weight friction) had the layer creeping at 30 ms (S3): does it stop?
     Run("C075_2k", "stress-free (paper IV.B), gamma = 0.75, new exchange defaults, 0.15 s", 2000, PAPER_PREP,
+        {**LONG, **NO_FILL, "friction.gamma": 0.75, "injection.duration_s": 0.15,
+         "numerics.drag_rho_min_2d": 0.0, "numerics.smoothing_confined": True}),
+    Run("C075_3k", "the same at 3 kPa (the paper: fingers, breakthrough by ~0.3 s)", 3000, PAPER_PREP,
         {**LONG, **NO_FILL, "friction.gamma": 0.75, "injection.duration_s": 0.15,
          "numerics.drag_rho_min_2d": 0.0, "numerics.smoothing_confined": True}),
     Run("R4_slowfill_4k", "slow filling, 4 kPa (new exchange defaults)", 4000, NOSHRINK,
@@ -137,7 +137,7 @@ RUNS = [
         {**LONG, **SLOW_FILL, "injection.duration_s": 0.06, "numerics.drag_rho_min_2d": 0.0,
          "numerics.smoothing_confined": True}),
     *[Run(f"P1_{p}", f"P1 bracket: {p} Pa, slow filling", float(p), NOSHRINK,
-          {**LONG, **SLOW_FILL, "injection.duration_s": 0.03}) for p in (150, 250, 350)],
+          {**LONG, **SLOW_FILL, "injection.duration_s": 0.03}) for p in (100, 150)],
     # the same question in the 0.15 m cell, at the full-scale 2 kPa's rim gradient (667 Pa)
     Run("W1_mid_fill03_667", "0.15 m cell, shipped filling (30 ms ramp), relaxed to rest", 667, NOSHRINK,
         {**MID, **FILL, "numerics.relax_s": 0.3, "numerics.relax_until": "rest", "injection.duration_s": 0.06},
