@@ -14,9 +14,13 @@ import argparse
 import json
 import math
 import sys
-import tomllib
 from dataclasses import fields
 from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover  (Python 3.10, declared in pyproject.toml)
+    import tomli as tomllib
 
 from coupling.errors import UserError
 from coupling.io.folders import check_creatable
