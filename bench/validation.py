@@ -75,6 +75,8 @@ MID = {"injection.duration_s": 0.04, "output.snapshot_every_s": 0.005, "output.v
 EQ7 = {"close_packed_deviation": None, "shrink": True, "target_fraction_2d": 0.78}
 SLOW_FILL = {"injection.initial_stress": "filling", "injection.fill_s": 0.25, "injection.fill_ramp_s": 0.2,
              "numerics.relax_s": 0.3, "numerics.relax_until": "rest"}
+#: the exchange defaults of issue 14 items 2 and 4, explicit for runs made beside older code
+NEW_EXCHANGE = {"numerics.drag_rho_min_2d": 0.0, "numerics.smoothing_confined": True}
 MID_PACKING = {"close_packed_deviation": 0.032, "shrink": True}   # what the mid-scale runs were run with
 RUNS = [
     Run("S0_fix1", "defaults (stress-free, 2D fraction 0.75, column V_a)", 2000, PAPER_PREP, {**SCREEN}),
@@ -119,29 +121,23 @@ RUNS = [
         {**LONG, **SLOW_FILL, "injection.duration_s": 0.08}),
     Run("Q3_slowfill_3k", "the same at 3 kPa (0.3 s asked, stopped at 0.1 s: nothing moved)", 3000, NOSHRINK,
         {**LONG, **SLOW_FILL, "injection.duration_s": 0.3}),
-    # P1 (first grain motion, experiment 0.20 kPa) with the slow filling: from the same kept
-    # valve state as Q2/Q3 (no grain leaves the rim after the valve), 30 ms each
-    # the layer filled at rest holds at 3 kPa: where does it give way? (new exchange defaults)
     # the paper's own route (IV.B): its stress-free shrunk preparation with gamma calibrated;
     # gamma = 0.75 (3x the weight friction) had the layer creeping at 30 ms (S3): does it stop?
     Run("C075_2k", "stress-free (paper IV.B), gamma = 0.75, new exchange defaults, 0.15 s", 2000, PAPER_PREP,
-        {**LONG, **NO_FILL, "friction.gamma": 0.75, "injection.duration_s": 0.15,
-         "numerics.drag_rho_min_2d": 0.0, "numerics.smoothing_confined": True}),
+        {**LONG, **NO_FILL, "friction.gamma": 0.75, "injection.duration_s": 0.15, **NEW_EXCHANGE}),
     Run("C100_2k", "stress-free (paper IV.B), gamma = 1.0, new exchange defaults", 2000, PAPER_PREP,
-        {**LONG, **NO_FILL, "friction.gamma": 1.0, "injection.duration_s": 0.15,
-         "numerics.drag_rho_min_2d": 0.0, "numerics.smoothing_confined": True}),
+        {**LONG, **NO_FILL, "friction.gamma": 1.0, "injection.duration_s": 0.15, **NEW_EXCHANGE}),
     Run("C100_3k", "stress-free (paper IV.B), gamma = 1.0, 3 kPa", 3000, PAPER_PREP,
-        {**LONG, **NO_FILL, "friction.gamma": 1.0, "injection.duration_s": 0.12,
-         "numerics.drag_rho_min_2d": 0.0, "numerics.smoothing_confined": True}),
+        {**LONG, **NO_FILL, "friction.gamma": 1.0, "injection.duration_s": 0.12, **NEW_EXCHANGE}),
     Run("C075_3k", "the same at 3 kPa (the paper: fingers, breakthrough by ~0.3 s)", 3000, PAPER_PREP,
-        {**LONG, **NO_FILL, "friction.gamma": 0.75, "injection.duration_s": 0.15,
-         "numerics.drag_rho_min_2d": 0.0, "numerics.smoothing_confined": True}),
+        {**LONG, **NO_FILL, "friction.gamma": 0.75, "injection.duration_s": 0.15, **NEW_EXCHANGE}),
+    # the layer filled at rest holds at 3 kPa: where does it give way? (new exchange defaults)
     Run("R4_slowfill_4k", "slow filling, 4 kPa (new exchange defaults)", 4000, NOSHRINK,
-        {**LONG, **SLOW_FILL, "injection.duration_s": 0.1, "numerics.drag_rho_min_2d": 0.0,
-         "numerics.smoothing_confined": True}),
+        {**LONG, **SLOW_FILL, "injection.duration_s": 0.1, **NEW_EXCHANGE}),
     Run("R5_slowfill_5k", "slow filling, 5 kPa (new exchange defaults)", 5000, NOSHRINK,
-        {**LONG, **SLOW_FILL, "injection.duration_s": 0.06, "numerics.drag_rho_min_2d": 0.0,
-         "numerics.smoothing_confined": True}),
+        {**LONG, **SLOW_FILL, "injection.duration_s": 0.06, **NEW_EXCHANGE}),
+    # P1 (first grain motion, experiment 0.20 kPa) with the slow filling: from the same kept
+    # valve state as Q2/Q3 (no grain leaves the rim after the valve), 30 ms each
     *[Run(f"P1_{p}", f"P1 bracket: {p} Pa, slow filling", float(p), NOSHRINK,
           {**LONG, **SLOW_FILL, "injection.duration_s": 0.03}) for p in (100, 150)],
     # the same question in the 0.15 m cell, at the full-scale 2 kPa's rim gradient (667 Pa)

@@ -26,6 +26,17 @@ def grain_mass(radius_m):
     return np.pi * np.asarray(radius_m) ** 2 * DENSITY_2D
 
 
+def jittered_lattice(nside: int, seed: int):
+    """(x, y, r) [m] of nside^2 grains on a square lattice of pitch 1.05 mm centred on the
+    origin, each moved by up to 20 um, radii uniform in [0.35, 0.5] mm: a jammed packing."""
+    rng = np.random.default_rng(seed)
+    gx, gy = np.meshgrid(np.arange(nside), np.arange(nside))
+    x = (gx.ravel() - (nside - 1) / 2) * 1.05e-3 + rng.uniform(-2e-5, 2e-5, nside * nside)
+    y = (gy.ravel() - (nside - 1) / 2) * 1.05e-3 + rng.uniform(-2e-5, 2e-5, nside * nside)
+    r = rng.uniform(0.35e-3, 0.5e-3, nside * nside)
+    return x, y, r
+
+
 def open_scene(tmp_path: Path, x, y, r, types=None, *, box=None, comm=None, **variables) -> Liggghts:
     """A Liggghts instance with the layer set up on these grains (screen off, log in tmp)."""
     x = np.asarray(x, float)

@@ -15,15 +15,10 @@ import numpy as np
 from mpi4py import MPI
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from dem import open_scene  # noqa: E402
+from dem import jittered_lattice, open_scene  # noqa: E402
 
 comm = MPI.COMM_WORLD
-rng = np.random.default_rng(12345)
-nside = 20
-gx, gy = np.meshgrid(np.arange(nside), np.arange(nside))
-x = (gx.ravel() - (nside - 1) / 2) * 1.05e-3 + rng.uniform(-2e-5, 2e-5, nside * nside)
-y = (gy.ravel() - (nside - 1) / 2) * 1.05e-3 + rng.uniform(-2e-5, 2e-5, nside * nside)
-r = rng.uniform(0.35e-3, 0.5e-3, nside * nside)
+x, y, r = jittered_lattice(20, 12345)
 tmp = Path(comm.bcast(tempfile.mkdtemp() if comm.rank == 0 else None, root=0))
 box = (-0.02, 0.02, -0.02, 0.02)
 with open_scene(tmp, x, y, r, box=box, comm=comm, kn_N_per_m=1000.0, gamman_per_s=5e3,

@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from dem import REPO, open_scene  # noqa: E402
+from dem import REPO, jittered_lattice, open_scene  # noqa: E402
 
 #: (name, newton pair, tangential damping, every)
 VARIANTS = [
@@ -44,12 +44,7 @@ RTOL = 1e-10
 
 def _packing():
     """256 grains on a jittered lattice, 4 frozen (type 2) grains in the middle."""
-    rng = np.random.default_rng(4321)
-    nside = 16
-    gx, gy = np.meshgrid(np.arange(nside), np.arange(nside))
-    x = (gx.ravel() - (nside - 1) / 2) * 1.05e-3 + rng.uniform(-2e-5, 2e-5, nside * nside)
-    y = (gy.ravel() - (nside - 1) / 2) * 1.05e-3 + rng.uniform(-2e-5, 2e-5, nside * nside)
-    r = rng.uniform(0.35e-3, 0.5e-3, nside * nside)
+    x, y, r = jittered_lattice(16, 4321)
     types = np.ones(x.size, int)
     types[np.argsort(x * x + y * y)[:4]] = 2
     return x, y, r, types
