@@ -99,10 +99,10 @@
 using namespace LAMMPS_NS;
 using namespace FixConst;
 
-// per-atom output columns (1-based in dumps: f_ID[1] ... f_ID[5])
-enum { COL_PPAR = 0, COL_FX, COL_FY, COL_BOUND, COL_SLIDING, NCOLS };
-// global vector entries
-enum { TOT_SLIDING = 0, TOT_STUCK, TOT_FRICTION, TOT_BOUND };
+// per-atom output columns COL_*, NCOLS, global vector entries TOT_*: plate_friction_law.h
+using heleshaw::NCOLS;
+using heleshaw::NTOTALS;
+using heleshaw::TOT_SLIDING;
 
 /* ----------------------------------------------------------------------
    keyword parsing helpers (each stops with a message naming the keyword)
@@ -126,21 +126,14 @@ const char *FixPlateFriction::keyword_value(int narg, char **arg, int iarg, int 
   return arg[iarg + 1];
 }
 
-/* A keyword's number, strictly: a decimal floating-point literal (digits,
-   sign, point, exponent) that strtod reads to its end and that is finite.
-   strtod alone also takes hexadecimal ("0x10" = 16), "inf", "nan" and
-   "infinity", none of which a user means as a friction coefficient or a
-   gap; LAMMPS's own Force::numeric() checks the same character set, but
-   stops with a message that does not name the fix or the keyword. */
+/* A keyword's number, strictly (heleshaw::parse_decimal: a finite decimal
+   floating-point literal, no hexadecimal, inf or nan); LAMMPS's own
+   Force::numeric() checks the same character set, but stops with a message
+   that does not name the fix or the keyword. */
 double FixPlateFriction::parse_number(const char *key, const char *value)
 {
-  int decimal = value[0] != '\0';
-  for (const char *c = value; *c; c++)
-    if (!((*c >= '0' && *c <= '9') || *c == '+' || *c == '-' || *c == '.' || *c == 'e' || *c == 'E'))
-      decimal = 0;
-  char *end = NULL;
-  double d = decimal ? strtod(value, &end) : 0.0;
-  if (!decimal || end == value || *end != '\0' || !(d == d) || fabs(d) > 1e300) {
+  double d;
+  if (!heleshaw::parse_decimal(value, &d)) {
     char msg[256];
     snprintf(msg, sizeof(msg), "value of '%s' must be a number (decimal), got '%s'", key, value);
     error->fix_error(FLERR, this, msg);
@@ -163,13 +156,16 @@ double FixPlateFriction::parse_nonnegative(const char *key, const char *value)
 
 FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   Fix(lmp, narg, arg),
-  gamma_(-1.0), lambda_(-1.0), gap_(-1.0), gravity_(9.81), gravity_given_(0), every_(1), sphere_(0),
+  gravity_given_(0), every_(1),
   id_stress_(NULL), own_stress_(0), own_virial_(0), stress_(NULL),
   list_(NULL), pair_(NULL), virial_(NULL), nmax_virial_(0),
   ntypes_(0), kn_(NULL), gamman_(NULL), gammat_(NULL), xmu_(NULL), tangential_(0), uniform_(0),
   peratom_(NULL), totals_reduced_(0)
 {
   char msg[512];
+  law_.gamma = law_.lambda = law_.gap = -1.0;
+  law_.gravity = 9.81;
+  law_.sphere = 0;
   if (domain->dimension != 2)
     error->fix_error(FLERR, this, "requires dimension 2 (plates normal to z)");
 
@@ -179,18 +175,18 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   while (iarg < narg) {
     const char *key = arg[iarg];
     if (strcmp(key, "gamma") == 0) {
-      gamma_ = parse_nonnegative(key, keyword_value(narg, arg, iarg, given_gamma));
+      law_.gamma = parse_nonnegative(key, keyword_value(narg, arg, iarg, given_gamma));
     } else if (strcmp(key, "lambda") == 0) {
-      lambda_ = parse_nonnegative(key, keyword_value(narg, arg, iarg, given_lambda));
+      law_.lambda = parse_nonnegative(key, keyword_value(narg, arg, iarg, given_lambda));
     } else if (strcmp(key, "gap") == 0) {
       const char *value = keyword_value(narg, arg, iarg, given_gap);
-      gap_ = parse_number(key, value);
-      if (!(gap_ > 0.0)) {
+      law_.gap = parse_number(key, value);
+      if (!(law_.gap > 0.0)) {
         snprintf(msg, sizeof(msg), "'gap' must be > 0, got %s", value);
         error->fix_error(FLERR, this, msg);
       }
     } else if (strcmp(key, "gravity") == 0) {
-      gravity_ = parse_nonnegative(key, keyword_value(narg, arg, iarg, gravity_given_));
+      law_.gravity = parse_nonnegative(key, keyword_value(narg, arg, iarg, gravity_given_));
     } else if (strcmp(key, "stress") == 0) {
       const char *value = keyword_value(narg, arg, iarg, given_stress);
       if (strcmp(value, "own") == 0) {
@@ -201,17 +197,14 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
       }
     } else if (strcmp(key, "every") == 0) {
       const char *value = keyword_value(narg, arg, iarg, given_every);
-      char *end = NULL;
-      long n = strtol(value, &end, 10);
-      if (end == value || *end != '\0' || n < 1 || n > 1000000) {
+      if (!heleshaw::parse_every(value, &every_)) {
         snprintf(msg, sizeof(msg), "'every' must be an integer >= 1, got '%s'", value);
         error->fix_error(FLERR, this, msg);
       }
-      every_ = (int) n;
     } else if (strcmp(key, "volume") == 0) {
       const char *value = keyword_value(narg, arg, iarg, given_volume);
-      if (strcmp(value, "column") == 0) sphere_ = 0;
-      else if (strcmp(value, "sphere") == 0) sphere_ = 1;
+      if (strcmp(value, "column") == 0) law_.sphere = 0;
+      else if (strcmp(value, "sphere") == 0) law_.sphere = 1;
       else {
         snprintf(msg, sizeof(msg), "'volume' must be column or sphere, got '%s'", value);
         error->fix_error(FLERR, this, msg);
@@ -223,9 +216,9 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
     }
     iarg += 2;
   }
-  if (gamma_ < 0.0) error->fix_error(FLERR, this, "missing required keyword 'gamma'");
-  if (lambda_ < 0.0) error->fix_error(FLERR, this, "missing required keyword 'lambda'");
-  if (gap_ < 0.0) error->fix_error(FLERR, this, "missing required keyword 'gap'");
+  if (law_.gamma < 0.0) error->fix_error(FLERR, this, "missing required keyword 'gamma'");
+  if (law_.lambda < 0.0) error->fix_error(FLERR, this, "missing required keyword 'lambda'");
+  if (law_.gap < 0.0) error->fix_error(FLERR, this, "missing required keyword 'gap'");
 
   if (!atom->radius_flag || !atom->rmass_flag)
     error->fix_error(FLERR, this, "requires atom attributes radius and rmass (atom_style sphere)");
@@ -260,7 +253,7 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   size_peratom_cols = NCOLS;
   peratom_freq = 1;
 
-  for (int k = 0; k < 4; k++) totals_[k] = totals_all_[k] = 0.0;
+  for (int k = 0; k < NTOTALS; k++) totals_[k] = totals_all_[k] = 0.0;
 
   grow_arrays(atom->nmax);
   atom->add_callback(0);
@@ -472,87 +465,16 @@ void FixPlateFriction::post_force(int /*vflag*/)
 /* ----------------------------------------------------------------------
    s: per-atom pair stress x volume, s[i][0], s[i][1] = -nktv2p sum_j (1/2) r_ij,a F_ij,a
    (a = x, y) over the contacts of i, from the compute stress/atom or the own pass; NULL
-   between refreshes (keyword every): each grain's last P_par is used
+   between refreshes (keyword every): each grain's last P_par is used. The loop over the
+   grains is heleshaw::plate_friction_apply (plate_friction_law.h, shared with the LAMMPS
+   fix), the same operations in the same order as when it was written here.
 ------------------------------------------------------------------------- */
 
 void FixPlateFriction::apply(double dt_kick, double **s)
 {
-  double **v = atom->v;
-  double **f = atom->f;
-  const double *radius = atom->radius;
-  const double *rmass = atom->rmass;
-  const int *mask = atom->mask;
-  const int nlocal = atom->nlocal;
-  const double inv_dt = 1.0 / dt_kick;
-
-  // sums in locals, not in totals_: the compiler cannot keep a member in a register
-  // across the stores to f and v (they might alias), which chained every iteration
-  double n_sliding = 0.0, n_stuck = 0.0, sum_friction = 0.0, sum_bound = 0.0;
   totals_reduced_ = 0;
-
-  for (int i = 0; i < nlocal; i++) {
-    double *out = peratom_[i];
-    if (!(mask[i] & groupbit)) {
-      for (int k = 0; k < NCOLS; k++) out[k] = 0.0;
-      continue;
-    }
-    const double r = radius[i];
-    const double m = rmass[i];
-
-    // eq. (5)-(6): stress x volume of the contacts; only compression loads the plates.
-    // Between refreshes (keyword every) the last value, kept in the per-atom output
-    // that migrates with the atom, is used.
-    const double vol = sphere_ ? 4.0 / 3.0 * M_PI * r * r * r : M_PI * r * r * gap_;   // V_a, eq. (5)
-    double svol;
-    if (s) {
-      svol = -0.5 * (s[i][0] + s[i][1]);
-      if (svol < 0.0) svol = 0.0;
-    } else {
-      svol = out[COL_PPAR] * vol;
-    }
-    // P_par times the column's plate area pi r^2 (for a column: S / d)
-    const double stress_force = sphere_ ? svol * 0.75 / r : svol / gap_;
-    const double bound = gamma_ * (lambda_ * stress_force + m * gravity_);   // eq. (1)
-
-    // force that brings the grain to rest at the next half step
-    const double sx = f[i][0] + m * v[i][0] * inv_dt;
-    const double sy = f[i][1] + m * v[i][1] * inv_dt;
-    const double sn = sqrt(sx * sx + sy * sy);
-
-    double ffx, ffy, fmag;
-    if (sn <= bound) {
-      // static: the grain is (brought) at rest. Setting v = 0 and the net in-plane
-      // force to 0 is what v(n+1/2) = 0 means, without the round-off residue that
-      // v + dt (F_o + F_fric)/m would leave (a denormal of either sign).
-      ffx = -sx;
-      ffy = -sy;
-      fmag = sn;                       // = sqrt(ffx^2 + ffy^2), to the bit
-      f[i][0] = 0.0;
-      f[i][1] = 0.0;
-      v[i][0] = 0.0;
-      v[i][1] = 0.0;
-      n_stuck += 1.0;
-      out[COL_SLIDING] = 0.0;
-    } else {                           // sliding: full bound against the trial velocity
-      ffx = -bound * sx / sn;
-      ffy = -bound * sy / sn;
-      fmag = sqrt(ffx * ffx + ffy * ffy);
-      f[i][0] += ffx;
-      f[i][1] += ffy;
-      n_sliding += 1.0;
-      out[COL_SLIDING] = 1.0;
-    }
-    out[COL_PPAR] = svol / vol;
-    out[COL_FX] = ffx;
-    out[COL_FY] = ffy;
-    out[COL_BOUND] = bound;
-    sum_friction += fmag;
-    sum_bound += bound;
-  }
-  totals_[TOT_SLIDING] = n_sliding;
-  totals_[TOT_STUCK] = n_stuck;
-  totals_[TOT_FRICTION] = sum_friction;
-  totals_[TOT_BOUND] = sum_bound;
+  heleshaw::plate_friction_apply(atom->v, atom->f, atom->radius, atom->rmass, atom->mask, groupbit,
+                                 atom->nlocal, s, peratom_, law_, dt_kick, totals_);
 }
 
 /* ----------------------------------------------------------------------
@@ -747,7 +669,7 @@ double FixPlateFriction::compute_scalar()
 double FixPlateFriction::compute_vector(int n)
 {
   if (!totals_reduced_) {
-    MPI_Allreduce(totals_, totals_all_, 4, MPI_DOUBLE, MPI_SUM, world);
+    MPI_Allreduce(totals_, totals_all_, NTOTALS, MPI_DOUBLE, MPI_SUM, world);
     totals_reduced_ = 1;
   }
   return totals_all_[n];

@@ -2,9 +2,11 @@
    fix plate_friction: Janssen/Coulomb friction of the two confining plates
    of a Hele-Shaw cell on a 2D layer of grains (heleshaw project).
 
-   Written in LIGGGHTS's own fix form, so that this .h/.cpp pair can be
-   dropped into a LIGGGHTS source tree (src/) and compiled in, or built as
-   the heleshaw plugin library against the installed headers.
+   Written in LIGGGHTS's own fix form, so that this .h/.cpp pair (with
+   plate_friction_law.h) can be dropped into a LIGGGHTS source tree (src/)
+   and compiled in, or built as the heleshaw plugin library against the
+   installed headers. The force law (the per-grain loop) is
+   plate_friction_law.h, shared with the LAMMPS fix in lammps/.
    Documentation: doc/fix_plate_friction.txt beside this file.
 ------------------------------------------------------------------------- */
 
@@ -18,6 +20,7 @@ FixStyle(plate_friction,FixPlateFriction)
 #define LMP_FIX_PLATE_FRICTION_H
 
 #include "fix.h"
+#include "plate_friction_law.h"
 
 namespace LAMMPS_NS {
 
@@ -42,14 +45,11 @@ class FixPlateFriction : public Fix {
   void unpack_reverse_comm(int, int *, double *);
 
  private:
-  // parameters of eq. (1): F <= gamma (lambda P_par + rho g d) per unit plate area
-  double gamma_;        // Coulomb coefficient grain/plate [-]
-  double lambda_;       // Janssen ratio normal/in-plane stress [-]
-  double gap_;          // plate gap d [length]
-  double gravity_;      // gravity normal to the plates [length/time^2]
+  // parameters of eq. (1): F <= gamma (lambda P_par + rho g d) per unit plate area:
+  // gamma, lambda, gap, gravity and V_a (column or sphere), see plate_friction_law.h
+  heleshaw::PlateFrictionParams law_;
   int gravity_given_;   // 1 if keyword gravity was given (else 9.81, units si only)
   int every_;           // refresh the stress every this many steps
-  int sphere_;          // V_a of eq. (5): 0 column pi r^2 d, 1 sphere (4/3) pi r^3
 
   // In-plane stress: by default from a compute stress/atom pair that the fix
   // creates (ID fix-ID_stress), with keyword stress ID from the named one; with
@@ -68,9 +68,9 @@ class FixPlateFriction : public Fix {
   int tangential_;      // 1 if any type pair has gammat > 0
   int uniform_;         // 1 if kn and gamman are the same for all type pairs
 
-  double **peratom_;    // per-atom output, see NCOLS in the .cpp
-  double totals_[4];    // local sums of the last step
-  double totals_all_[4];
+  double **peratom_;    // per-atom output, heleshaw::NCOLS columns (plate_friction_law.h)
+  double totals_[heleshaw::NTOTALS];      // local sums of the last step
+  double totals_all_[heleshaw::NTOTALS];
   int totals_reduced_;
 
   const char *keyword_value(int narg, char **arg, int iarg, int &given);
