@@ -1,9 +1,14 @@
-"""fix plate_friction's header lists its error messages (``E:`` lines, LAMMPS's form) exactly
-as the .cpp raises them: every message of an ``error->...()`` call in the .cpp is an ``E:``
-(or, for ``error->warning``, ``W:``) line of the header, and every such line is a message of
-the .cpp. A message built with snprintf is compared as its format string (``%s`` kept).
+"""fix plate_friction's headers list their error messages (``E:`` lines, LAMMPS's form) exactly
+as their .cpp raises them, for both engines' fixes: fix_plate_friction.h/.cpp (LIGGGHTS) and
+lammps/fix_plate_friction.h/.cpp (LAMMPS). Every message of an ``error->...()`` call, or of
+a call of the LAMMPS fix's own ``fix_error(FLERR, ...)`` (which prefixes the fix's name and
+ID as LIGGGHTS's ``error->fix_error`` does), in the .cpp is an ``E:`` (or, for
+``error->warning``, ``W:``) line of its header, and every such line is a message of the
+.cpp. A message built with snprintf is compared as its format string (``%s`` kept). A call
+whose first argument is not FLERR passes on a message it was given (the body of such a
+helper) and has no text of its own.
 
-Run alone as a script it prints the messages of the .cpp, one per line, in the header's form.
+Run alone as a script it prints the messages of each .cpp, one per line, in the header's form.
 """
 
 from __future__ import annotations
@@ -12,13 +17,21 @@ import re
 import sys
 from pathlib import Path
 
+import pytest
+
 PLUGIN = Path(__file__).resolve().parents[2] / "fix_plate_friction"
 CPP = PLUGIN / "fix_plate_friction.cpp"
 HEADER = PLUGIN / "fix_plate_friction.h"
+LAMMPS_CPP = PLUGIN / "lammps" / "fix_plate_friction.cpp"
+LAMMPS_HEADER = PLUGIN / "lammps" / "fix_plate_friction.h"
+#: (engine, header, .cpp)
+PAIRS = [("liggghts", HEADER, CPP), ("lammps", LAMMPS_HEADER, LAMMPS_CPP)]
 
 _TOKENS = re.compile(r'//[^\n]*|/\*.*?\*/|"(?:\\.|[^"\\\n])*"|\'(?:\\.|[^\'\\\n])*\'', re.S)
 _LITERAL = re.compile(r'"(?:\\.|[^"\\])*"|\'(?:\\.|[^\'\\])*\'')
-_CALL = re.compile(r"\berror->(fix_error|all|one|warning)\s*\(")
+# error->fix_error/all/one/warning( or a bare fix_error( (the LAMMPS fix's member; not its
+# definition FixPlateFriction::fix_error( nor a call through ->)
+_CALL = re.compile(r"\berror->(fix_error|all|one|warning)\s*\(|(?<![\w:>.])(fix_error)\s*\(")
 _ESCAPES = {"n": "\n", "t": "\t", '"': '"', "'": "'", "\\": "\\"}
 
 
@@ -65,6 +78,8 @@ def cpp_messages(path: Path = CPP) -> dict[str, list[str]]:
     out: dict[str, list[str]] = {"E": [], "W": []}
     for m in _CALL.finditer(code):
         args, _ = _arguments(code, m.end() - 1)
+        if args[0].strip() != "FLERR":
+            continue                                  # forwards its caller's message
         kind = "W" if m.group(1) == "warning" else "E"
         n_before = 2 if m.group(1) == "fix_error" else 1        # FLERR (and the fix), then the message
         assert len(args) == n_before + 1, f"{path}: cannot read the message of {code[m.start():m.end() + 60]!r}"
@@ -94,23 +109,35 @@ def header_messages(path: Path = HEADER) -> dict[str, list[str]]:
     return out
 
 
-def test_header_lists_exactly_the_messages_of_the_code():
-    code, header = cpp_messages(), header_messages()
-    assert code["E"], "no error message found in the .cpp: the extraction is broken"
+@pytest.mark.parametrize("engine, header_path, cpp_path", PAIRS, ids=[p[0] for p in PAIRS])
+def test_header_lists_exactly_the_messages_of_the_code(engine, header_path, cpp_path):
+    code, header = cpp_messages(cpp_path), header_messages(header_path)
+    assert code["E"], f"no error message found in {cpp_path}: the extraction is broken"
+    name_h, name_cpp = header_path.relative_to(PLUGIN), cpp_path.relative_to(PLUGIN)
     for kind in ("E", "W"):
         dup = sorted({m for m in header[kind] if header[kind].count(m) > 1})
-        assert not dup, f"{kind}: lines listed twice in {HEADER.name}: {dup}"
+        assert not dup, f"{kind}: lines listed twice in {name_h}: {dup}"
         missing = sorted(set(code[kind]) - set(header[kind]))
         stale = sorted(set(header[kind]) - set(code[kind]))
         assert not missing and not stale, (
-            f"{HEADER.name} and {CPP.name} disagree on the {kind}: messages\n"
+            f"{name_h} and {name_cpp} disagree on the {kind}: messages\n"
             f"  raised in the .cpp, not listed in the header: {missing}\n"
             f"  listed in the header, raised nowhere: {stale}")
 
 
+def test_the_engines_share_their_messages():
+    """The LAMMPS fix says what the LIGGGHTS fix says, less those of 'stress own' (LIGGGHTS's
+    only), plus the one message saying so."""
+    liggghts, lammps = set(cpp_messages(CPP)["E"]), set(cpp_messages(LAMMPS_CPP)["E"])
+    only_liggghts, only_lammps = sorted(liggghts - lammps), sorted(lammps - liggghts)
+    assert all("stress own" in m or "neighbour list" in m for m in only_liggghts), only_liggghts
+    assert len(only_lammps) == 1 and "'stress own' is implemented for LIGGGHTS" in only_lammps[0], only_lammps
+
+
 def test_extraction_reads_literals_and_formats(tmp_path):
     """The reader itself: a literal split over lines, a snprintf buffer, a comment that
-    mentions error->all( is ignored, a warning."""
+    mentions error->all( is ignored, a warning, a bare fix_error( call of the LAMMPS fix's
+    helper, whose definition and forwarding error->all(file, line, ...) are no messages."""
     src = tmp_path / "x.cpp"
     src.write_text('''
   // error->all(FLERR, "not this one");
@@ -120,14 +147,19 @@ def test_extraction_reads_literals_and_formats(tmp_path):
   snprintf(msg, sizeof(msg), "value '%s' (%d)", key, f(1, 2));
   if (x) error->fix_error(FLERR, this, msg);
   error->warning(FLERR, "a \\"quoted\\" word");
+  fix_error(FLERR, "a bare helper");
+  void FixPlateFriction::fix_error(const char *file, int line, const std::string &text)
+  { error->all(file, line, std::string("Fix ") + text); }
 ''')
-    assert cpp_messages(src) == {"E": ["first part, second part", "value '%s' (%d)"],
+    assert cpp_messages(src) == {"E": ["first part, second part", "value '%s' (%d)", "a bare helper"],
                                  "W": ['a "quoted" word']}
 
 
 if __name__ == "__main__":
-    found = cpp_messages()
-    for kind in ("E", "W"):
-        for msg in dict.fromkeys(found[kind]):
-            print(f"{kind}: {msg}")
+    for engine, _, cpp_path in PAIRS:
+        print(f"# {engine}: {cpp_path.relative_to(PLUGIN)}")
+        found = cpp_messages(cpp_path)
+        for kind in ("E", "W"):
+            for msg in dict.fromkeys(found[kind]):
+                print(f"{kind}: {msg}")
     sys.exit(0)
