@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Installs everything heleshaw needs, idempotently:
-#   1. system packages (Debian/Ubuntu): LIGGGHTS-PUBLIC 3.8 library + headers, Open MPI,
-#      a C++ compiler, make, Python venv support;
+#   1. system packages (Debian/Ubuntu): LIGGGHTS-PUBLIC 3.8 library + headers, LAMMPS
+#      (7 Jan 2022, the second engine) library + headers, Open MPI, a C++ compiler, make,
+#      Python venv support;
 #   2. a virtual environment .venv/ with the project and its Python dependencies
 #      (numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest);
-#   3. the fix plugin fix_plate_friction/build/libheleshaw_fixes.so (the editable install
-#      builds it; step 3 rebuilds it when its sources changed since).
+#   3. the fix plugins fix_plate_friction/build/libheleshaw_fixes.so (LIGGGHTS) and
+#      libheleshaw_lammps_fixes.so (LAMMPS) (the editable install builds them; step 3
+#      rebuilds them when their sources changed since).
 # Usage: ./install.sh            (as root, or with sudo available)
 # Re-running it only does what is missing.
 set -euo pipefail
@@ -15,7 +17,7 @@ cd "$here"
 
 say() { printf '[install] %s\n' "$*"; }
 
-apt_packages=(liggghts libliggghts-dev libopenmpi-dev openmpi-bin g++ make python3 python3-venv python3-dev)
+apt_packages=(liggghts libliggghts-dev lammps liblammps-dev libopenmpi-dev openmpi-bin g++ make python3 python3-venv python3-dev)
 
 # --- 1. system packages ---------------------------------------------------------------
 missing=()
@@ -63,5 +65,6 @@ fi
 
 # --- 3. the fix plugin -----------------------------------------------------------------
 make -s -C fix_plate_friction
-.venv/bin/python -c "from coupling.engine import Liggghts; print('[install] engine OK:', Liggghts.plugin_version())"
+.venv/bin/python -c "from coupling.engine import Liggghts; print('[install] LIGGGHTS engine OK:', Liggghts.plugin_version())"
+.venv/bin/python -c "from coupling.engine import Lammps; print('[install] LAMMPS engine OK:', Lammps.plugin_version())"
 say "done. Tests: .venv/bin/python -m pytest    CLI: .venv/bin/heleshaw --help"

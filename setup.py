@@ -18,7 +18,8 @@ from setuptools.command.build_py import build_py
 
 HERE = Path(__file__).resolve().parent
 PLUGIN = HERE / "coupling" / "data" / "fix_plate_friction"
-NEEDS = "needs make, mpicxx and the LIGGGHTS headers: apt-get install make g++ libopenmpi-dev libliggghts-dev"
+NEEDS = ("needs make, mpicxx and the LIGGGHTS and LAMMPS headers: "
+         "apt-get install make g++ libopenmpi-dev libliggghts-dev liblammps-dev")
 
 
 def build_plugin() -> None:

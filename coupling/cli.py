@@ -20,7 +20,7 @@ from coupling.errors import NumericalError, UserError
 # Modules that contribute subcommands, in the order they appear in --help.
 # Keep this list the only place a subcommand is registered.
 SUBCOMMAND_MODULES = [
-    "coupling.engine.cli",      # heleshaw liggghts SCRIPT [-var NAME VALUE ...]
+    "coupling.engine.cli",      # heleshaw liggghts/lammps SCRIPT [-var NAME VALUE ...]
     "coupling.prepare.cli",     # heleshaw prepare CASE [--out DIR]
     "coupling.run.cli",         # heleshaw run CASE [--out DIR]
     "coupling.analysis_cli",    # heleshaw analyze RUN_DIR / heleshaw plot RUN_DIR

@@ -41,7 +41,7 @@ T = TypeVar("T")
 #: Here, in the shared layer, so that ``heleshaw prepare``, which reads only [cell] and
 #: [packing], refuses the same unknown tables as ``heleshaw run``.
 CASE_TABLES = ("cell", "packing", "injection", "gas", "grains", "friction", "numerics", "output",
-               "measure", "solver")
+               "measure", "solver", "engine")
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

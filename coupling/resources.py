@@ -1,12 +1,14 @@
 """Where the package's data files are: the one module that knows.
 
-The data files are the LIGGGHTS input scripts (``liggghts_inputs/``), the fix plugin
-(``fix_plate_friction/``: sources, doc page and the compiled ``build/libheleshaw_fixes.so``)
-and the shipped cases (``cases/<name>/case.toml``). They are found in ``coupling/data/``,
+The data files are the engines' input scripts (``liggghts_inputs/``, ``lammps_inputs/``),
+the fix plugins (``fix_plate_friction/``: sources, doc page and the compiled
+``build/libheleshaw_fixes.so`` for LIGGGHTS, ``build/libheleshaw_lammps_fixes.so`` for
+LAMMPS) and the shipped cases (``cases/<name>/case.toml``). They are found in ``coupling/data/``,
 laid out as the repository's top level, in every way the package is used:
 
 - in a checkout (and so in an editable install, ``pip install -e .``),
-  ``coupling/data/liggghts_inputs``, ``.../fix_plate_friction`` and ``.../cases`` are
+  ``coupling/data/liggghts_inputs``, ``.../lammps_inputs``, ``.../fix_plate_friction`` and
+  ``.../cases`` are
   symlinks to the top-level folders, the sources of truth;
 - in an installed package (``pip install .``) they are copies, package data that the build
   (``setup.py``) put in the wheel after compiling the plugin with ``make``.
@@ -30,6 +32,10 @@ DATA = Path(__file__).resolve().parent / "data"
 ENV_PLUGIN = "HELESHAW_PLUGIN_LIBRARY"
 
 PLUGIN_LIBRARY = Path("build") / "libheleshaw_fixes.so"   # relative to the plugin folder
+#: per engine: its plugin library (relative to the plugin folder) and its input-script folder
+PLUGIN_LIBRARIES = {"liggghts": PLUGIN_LIBRARY, "lammps": Path("build") / "libheleshaw_lammps_fixes.so"}
+INPUT_FOLDERS = {"liggghts": "liggghts_inputs", "lammps": "lammps_inputs"}
+ENGINE_LABELS = {"liggghts": "LIGGGHTS", "lammps": "LAMMPS"}
 
 
 class ResourceMissing(UserError):
@@ -41,16 +47,16 @@ def in_checkout() -> bool:
     return (DATA / "fix_plate_friction").is_symlink()
 
 
-def inputs_dir() -> Path:
-    """The folder of the LIGGGHTS input scripts."""
-    return (DATA / "liggghts_inputs").resolve()
+def inputs_dir(engine: str = "liggghts") -> Path:
+    """The folder of an engine's input scripts (LIGGGHTS by default)."""
+    return (DATA / INPUT_FOLDERS[engine]).resolve()
 
 
-def input_script(name: str) -> Path:
-    """The LIGGGHTS input script ``name`` (e.g. ``"hele_shaw_layer.in"``)."""
-    p = inputs_dir() / name
+def input_script(name: str, engine: str = "liggghts") -> Path:
+    """The input script ``name`` (e.g. ``"hele_shaw_layer.in"``) of an engine."""
+    p = inputs_dir(engine) / name
     if not p.is_file():
-        raise ResourceMissing(f"LIGGGHTS input script not found: {p}")
+        raise ResourceMissing(f"{ENGINE_LABELS[engine]} input script not found: {p}")
     return p
 
 
@@ -69,32 +75,41 @@ def fix_doc() -> Path:
     return plugin_dir() / "doc" / "fix_plate_friction.txt"
 
 
-def _plugin_sources(folder: Path) -> list[Path]:
-    """What the plugin is built from (the prerequisites of its make rule)."""
-    return [p for p in (*folder.glob("*.cpp"), *folder.glob("*.h"), folder / "Makefile") if p.is_file()]
+def _plugin_sources(folder: Path, engine: str = "liggghts") -> list[Path]:
+    """What an engine's plugin is built from (the prerequisites of its make rule): for
+    LIGGGHTS the folder's own sources, for LAMMPS those of lammps/ (and its compat/ headers);
+    both include the shared force law plate_friction_law.h and the Makefile."""
+    if engine == "lammps":
+        sub = folder / "lammps"
+        files = [*sub.glob("*.cpp"), *sub.glob("*.h"), *sub.glob("compat/*/*.h"), folder / "plate_friction_law.h"]
+    else:
+        files = [*folder.glob("*.cpp"), *folder.glob("*.h")]
+    return [p for p in (*files, folder / "Makefile") if p.is_file()]
 
 
-def plugin_library() -> Path:
-    """Path of the plugin library to load.
+def plugin_library(engine: str = "liggghts") -> Path:
+    """Path of an engine's plugin library to load.
 
-    ``$HELESHAW_PLUGIN_LIBRARY`` if set (it must exist); else the package's own
-    ``fix_plate_friction/build/libheleshaw_fixes.so``, which must exist and, in a checkout,
-    be newer than its sources. ResourceMissing (one line, naming the build command) otherwise.
+    For LIGGGHTS ``$HELESHAW_PLUGIN_LIBRARY`` if set (it must exist); else the package's own
+    ``fix_plate_friction/build/libheleshaw_fixes.so`` (``libheleshaw_lammps_fixes.so`` for
+    LAMMPS), which must exist and, in a checkout, be newer than its sources.
+    ResourceMissing (one line, naming the build command) otherwise.
     """
-    env = os.environ.get(ENV_PLUGIN)
+    env = os.environ.get(ENV_PLUGIN) if engine == "liggghts" else None
     if env:
         if not Path(env).is_file():
             raise ResourceMissing(f"{ENV_PLUGIN}={env} does not exist: unset it, or build the plugin "
                                   f"with '{build_command()}' and point it there")
         return Path(env)
-    path = plugin_dir() / PLUGIN_LIBRARY
+    path = plugin_dir() / PLUGIN_LIBRARIES[engine]
     if not path.is_file():
+        dev = "libliggghts-dev" if engine == "liggghts" else "liblammps-dev"
         raise ResourceMissing(f"fix plugin not found at {path}: build it with '{build_command()}' "
-                              f"(needs g++, libopenmpi-dev, libliggghts-dev; ./install.sh does it all)")
+                              f"(needs g++, libopenmpi-dev, {dev}; ./install.sh does it all)")
     if in_checkout():
         # an installed copy is not checked: its files all carry the time they were unpacked
         mtime = path.stat().st_mtime
-        newer = sorted(p.name for p in _plugin_sources(plugin_dir()) if p.stat().st_mtime > mtime)
+        newer = sorted(p.name for p in _plugin_sources(plugin_dir(), engine) if p.stat().st_mtime > mtime)
         if newer:
             raise ResourceMissing(f"fix plugin {path} is older than its sources ({', '.join(newer)}): "
                                   f"rebuild it with '{build_command()}'")

@@ -1,6 +1,7 @@
 """Typed ctypes binding of the LIGGGHTS-PUBLIC 3.8 C library interface.
 
-This is the only module of the project that calls ctypes. It wraps the whole
+With ``coupling/engine/lammps.py`` (and ``base.py``, what the two share) the only
+modules of the project that call ctypes. It wraps the whole
 ``library.h`` of LIGGGHTS 3.8 (a LAMMPS-2013 style API) and the heleshaw plugin
 library (``fix_plate_friction/``, found through ``coupling.resources``) that registers
 the project's fixes in the stock Debian library and exposes what ``library.h`` lacks (the
@@ -32,15 +33,14 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
-import re
-import tempfile
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from coupling import resources
-from coupling.errors import UserError
+from coupling.engine.base import (DemEngine, EngineNotFound, c_double_p, c_int64_p, c_int_p,
+                                  claim_process, declare, mpi_comm_ctype)
 
 #: Environment variable with the full path of libliggghts.so (overrides the search).
 ENV_LIBRARY = "HELESHAW_LIGGGHTS_LIBRARY"
@@ -52,36 +52,13 @@ INSTALL_HINT = (
     "'apt-get install liggghts libliggghts-dev libopenmpi-dev' (or run ./install.sh); "
     f"elsewhere build LIGGGHTS as a shared library and set {ENV_LIBRARY}=/path/to/libliggghts.so")
 
-_VAR_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-class EngineNotFound(UserError):
-    """The LIGGGHTS library or the heleshaw plugin could not be loaded."""
+__all__ = ["Liggghts", "EngineNotFound", "find_library", "load_library", "load_plugin", "plugin_path"]
 
 
 # ---------------------------------------------------------------------------------------
 # library loading: one place that declares every signature
 # ---------------------------------------------------------------------------------------
-_c_double_p = ctypes.POINTER(ctypes.c_double)
-_c_double_pp = ctypes.POINTER(_c_double_p)
-_c_int_p = ctypes.POINTER(ctypes.c_int)
-_c_int64_p = ctypes.POINTER(ctypes.c_int64)
-
 _lib_cache: dict[str, Any] = {}
-
-
-def _mpi_comm_ctype():
-    """ctypes type of an MPI_Comm handle of the MPI that mpi4py (and LIGGGHTS) use."""
-    from mpi4py import MPI
-    return ctypes.c_void_p if MPI._sizeof(MPI.Comm) == ctypes.sizeof(ctypes.c_void_p) else ctypes.c_int
-
-
-def _declare(lib, signatures) -> None:
-    """Set restype/argtypes of each C function: {name: (restype, [argtypes])}."""
-    for name, (res, args) in signatures.items():
-        fn = getattr(lib, name)
-        fn.restype = res
-        fn.argtypes = args
 
 
 def find_library() -> str:
@@ -108,11 +85,12 @@ def load_library():
     # Open MPI's dynamically loaded components need).
     from mpi4py import MPI  # noqa: F401
     path = find_library()
+    claim_process("liggghts")
     try:
         lib = ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
     except OSError as exc:
         raise EngineNotFound(f"cannot load {path}: {exc}. {INSTALL_HINT}") from None
-    comm_t = _mpi_comm_ctype()
+    comm_t = mpi_comm_ctype()
     sig = {
         "lammps_open": (None, [ctypes.c_int, ctypes.POINTER(ctypes.c_char_p), comm_t,
                                ctypes.POINTER(ctypes.c_void_p)]),
@@ -136,7 +114,7 @@ def load_library():
         "lammps_scatter_atoms": (None, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
                                         ctypes.c_int, ctypes.c_void_p]),
     }
-    _declare(lib, sig)
+    declare(lib, sig)
     _lib_cache["liggghts"] = lib
     return lib
 
@@ -165,15 +143,15 @@ def load_plugin(comm=None):
     sig = {
         "heleshaw_register_fixes": (ctypes.c_int, [ctypes.c_void_p]),
         "heleshaw_has_fix_style": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_char_p]),
-        "heleshaw_fix_external_forces": (_c_double_p, [ctypes.c_void_p, ctypes.c_char_p]),
-        "heleshaw_fix_peratom_array": (_c_double_p, [ctypes.c_void_p, ctypes.c_char_p, _c_int_p]),
+        "heleshaw_fix_external_forces": (c_double_p, [ctypes.c_void_p, ctypes.c_char_p]),
+        "heleshaw_fix_peratom_array": (c_double_p, [ctypes.c_void_p, ctypes.c_char_p, c_int_p]),
         "heleshaw_screen_errors_only": (ctypes.c_int, [ctypes.c_void_p]),
         "heleshaw_screen_release": (None, [ctypes.c_void_p]),
         "heleshaw_plugin_version": (ctypes.c_char_p, []),
         "heleshaw_granular_styles_before_open": (ctypes.c_int, []),
     }
     try:
-        _declare(lib, sig)
+        declare(lib, sig)
     except AttributeError as exc:        # a plugin built from older sources (HELESHAW_PLUGIN_LIBRARY)
         raise EngineNotFound(f"fix plugin {path} is older than this binding ({exc}); rebuild it: "
                              f"{resources.build_command()}") from None
@@ -184,12 +162,7 @@ def load_plugin(comm=None):
 # ---------------------------------------------------------------------------------------
 # the instance
 # ---------------------------------------------------------------------------------------
-_ATOM_VECTORS = {"radius": np.float64, "rmass": np.float64, "density": np.float64,
-                 "id": np.int32, "type": np.int32, "mask": np.int32}
-_ATOM_3VECTORS = ("x", "v", "f", "omega", "torque")
-
-
-class Liggghts:
+class Liggghts(DemEngine):
     """One LIGGGHTS instance, with the project's fixes registered.
 
     Parameters
@@ -210,6 +183,10 @@ class Liggghts:
         way: it also carries the error filter of the screen stream.
     """
 
+    NAME = "liggghts"
+    LABEL = "LIGGGHTS"
+    RAIN_IN_PROCESS = True
+
     def __init__(self, comm=None, *, screen: bool = True, log_path: str | os.PathLike | None = None,
                  args: Sequence[str] = (), load_fixes: bool = True):
         from mpi4py import MPI
@@ -219,24 +196,10 @@ class Liggghts:
         # even when its fixes are not wanted.
         self._plugin = load_plugin(self.comm)
         self._fixes = bool(load_fixes)
-        self._tmp_log = None
-        if not screen and log_path is None:
-            fd, name = tempfile.mkstemp(prefix="liggghts-", suffix=".log")
-            os.close(fd)
-            self._tmp_log = log_path = name
-        if log_path is not None:
-            # LIGGGHTS aborts without a word (its screen is off) if it cannot open the log
-            log_path = Path(log_path).absolute()
-            if not log_path.parent.is_dir():
-                raise UserError(f"folder of the LIGGGHTS log does not exist: {log_path.parent}")
-        argv = ["liggghts"]
-        if not screen:
-            argv += ["-screen", "none"]
-        argv += ["-log", str(log_path) if log_path is not None else "none"]
-        argv += [str(a) for a in args]
+        argv = ["liggghts"] + self._log_argv(screen, log_path, args)
         cargs = (ctypes.c_char_p * len(argv))(*[a.encode() for a in argv])
         handle = ctypes.c_void_p()
-        comm_t = _mpi_comm_ctype()
+        comm_t = mpi_comm_ctype()
         comm_handle = comm_t(MPI._handleof(self.comm))
         # LIGGGHTS registers its granular styles in the constructor of every instance, into
         # tables shared by the process: from the second instance on (a prepare then a run,
@@ -248,135 +211,25 @@ class Liggghts:
         if not handle.value:
             raise EngineNotFound("lammps_open returned no instance")
         self._h = handle
-        self.log_path = None if log_path is None else str(log_path)
         if not screen:
             self._plugin.heleshaw_screen_errors_only(self._h)
         if self._fixes:
             self._plugin.heleshaw_register_fixes(self._h)
 
-    # --- lifetime ------------------------------------------------------------------------
-    def close(self) -> None:
-        if getattr(self, "_h", None) is not None and self._h.value:
-            self._plugin.heleshaw_screen_release(self._h)
-            self._lib.lammps_close(self._h)
-            self._h = None
-            if self._tmp_log and self.comm.Get_rank() == 0:
-                try:
-                    os.unlink(self._tmp_log)
-                except OSError:
-                    pass
+    def _close(self) -> None:
+        self._plugin.heleshaw_screen_release(self._h)
+        self._lib.lammps_close(self._h)
 
-    def __enter__(self) -> "Liggghts":
-        return self
+    @classmethod
+    def check_installed(cls) -> Path:
+        return plugin_path()
 
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def __del__(self):  # pragma: no cover - best effort
-        try:
-            self.close()
-        except Exception:
-            pass
-
-    def _handle(self) -> ctypes.c_void_p:
-        if self._h is None:
-            raise RuntimeError("LIGGGHTS instance is closed")
-        return self._h
-
-    # --- input ---------------------------------------------------------------------------
-    def command(self, cmd: str) -> None:
-        """Run one LIGGGHTS command (one line)."""
-        if "\n" in cmd.strip():
-            raise ValueError("command() takes one line; use commands() for several")
-        self._lib.lammps_command(self._handle(), cmd.encode())
-
-    def commands(self, lines: str | Iterable[str]) -> None:
-        """Run several commands, given as a multi-line string or a list of lines."""
-        if isinstance(lines, str):
-            lines = lines.splitlines()
-        for line in lines:
-            if line.strip() and not line.strip().startswith("#"):
-                self.command(line)
-
-    def file(self, path: str | os.PathLike) -> None:
-        """Read an input script (``lammps_file``); a missing file is a UserError."""
-        p = Path(path)
-        if not p.is_file():
-            raise UserError(f"LIGGGHTS input script not found: {p}")
-        self._lib.lammps_file(self._handle(), str(p).encode())
-
-    def set_variables(self, values: Mapping[str, Any]) -> None:
-        """Define string variables (before a script whose ``index`` variables they override)."""
-        for name, value in values.items():
-            if not _VAR_NAME.match(name):
-                raise UserError(f"invalid LIGGGHTS variable name {name!r}")
-            text = str(value)
-            if '"' in text or "\n" in text:
-                raise UserError(f"value of LIGGGHTS variable {name} must not contain quotes or newlines")
-            self.command(f'variable {name} string "{text}"' if " " in text
-                         else f"variable {name} string {text}")
-
-    # --- global quantities ---------------------------------------------------------------
-    def _global_ptr(self, name: str) -> int:
-        ptr = self._lib.lammps_extract_global(self._handle(), name.encode())
-        if not ptr:
-            raise KeyError(f"LIGGGHTS has no global quantity {name!r}")
-        return ptr
-
-    @property
-    def nlocal(self) -> int:
-        """Number of atoms owned by this rank."""
-        return ctypes.cast(self._global_ptr("nlocal"), _c_int_p)[0]
-
-    @property
-    def natoms(self) -> int:
-        """Total number of atoms (all ranks)."""
-        return int(ctypes.cast(self._global_ptr("natoms"), _c_int64_p)[0])
-
-    @property
-    def ntimestep(self) -> int:
-        return int(ctypes.cast(self._global_ptr("ntimestep"), _c_int64_p)[0])
-
-    # --- per-atom arrays (views) ---------------------------------------------------------
-    def atom_array(self, name: str) -> np.ndarray:
-        """Numpy view of a per-atom array of the local atoms.
-
-        x, v, f, omega, torque: (nlocal, 3) float64; radius, rmass, density: (nlocal,)
-        float64; id, type, mask: (nlocal,) int32.
-        """
-        n = self.nlocal
-        ptr = self._lib.lammps_extract_atom(self._handle(), name.encode())
-        if name in _ATOM_3VECTORS:
-            if not ptr or n == 0:
-                return np.zeros((0, 3))
-            rows = ctypes.cast(ptr, _c_double_pp)
-            return np.ctypeslib.as_array(rows[0], shape=(n, 3))
-        if name in _ATOM_VECTORS:
-            dtype = _ATOM_VECTORS[name]
-            if not ptr or n == 0:
-                return np.zeros(0, dtype=dtype)
-            ctype = ctypes.c_double if dtype == np.float64 else ctypes.c_int
-            return np.ctypeslib.as_array(ctypes.cast(ptr, ctypes.POINTER(ctype)), shape=(n,))
-        raise KeyError(f"unsupported per-atom array {name!r}")
-
-    x = property(lambda self: self.atom_array("x"), doc="positions (nlocal, 3) [m]")
-    v = property(lambda self: self.atom_array("v"), doc="velocities (nlocal, 3) [m/s]")
-    f = property(lambda self: self.atom_array("f"), doc="forces (nlocal, 3) [N]")
-    radius = property(lambda self: self.atom_array("radius"), doc="radii (nlocal,) [m]")
-    rmass = property(lambda self: self.atom_array("rmass"), doc="masses (nlocal,) [kg]")
-    id = property(lambda self: self.atom_array("id"), doc="atom IDs (nlocal,)")
-    type = property(lambda self: self.atom_array("type"), doc="atom types (nlocal,)")
+    @classmethod
+    def input_script(cls, name: str) -> Path:
+        """The LIGGGHTS input script ``name`` of liggghts_inputs/."""
+        return resources.input_script(name)
 
     # --- fixes ----------------------------------------------------------------------------
-    def fix_scalar(self, fix_id: str) -> float:
-        """Global scalar of a fix (e.g. ``fix plate_friction``: the number of sliding grains)."""
-        ptr = self._lib.lammps_extract_fix(self._handle(), fix_id.encode(), 0, 0, 0, 0)
-        if not ptr:
-            raise KeyError(f"fix {fix_id!r} has no global scalar")
-        value = ctypes.cast(ptr, _c_double_p)[0]
-        self._lib.lammps_free(ptr)   # library.cpp mallocs the global value
-        return value
-
     def fix_peratom(self, fix_id: str) -> np.ndarray:
         """Per-atom array of a fix, view of shape (nlocal, ncols)."""
         ncols = ctypes.c_int()

@@ -12,6 +12,7 @@ A case is a folder ``cases/<name>/`` holding ``case.toml``. Tables:
 ``[output]``     OutputParams: snapshot interval, VTK, figures
 ``[measure]``    coupling.measure.MeasureParams: thresholds of the paper's measures
 ``[solver]``     coupling.pressure.SolverParams: tolerances of the pressure solver
+``[engine]``     EngineParams: the DEM engine, LIGGGHTS (default) or LAMMPS
 
 Unknown tables and keys are refused, as are missing required keys and wrong types
 (coupling.config). The resolved case (every default filled in) is saved with each run.
@@ -253,10 +254,26 @@ class OutputParams:
             raise ValueError(f"checkpoint_every_s must be a finite number >= 0 (0: only when interrupted), got {v!r}")
 
 
+@dataclass(frozen=True, kw_only=True)
+class EngineParams:
+    """name: the DEM engine that moves the grains, "liggghts" (LIGGGHTS-PUBLIC 3.8, the
+    default) or "lammps" (LAMMPS with its GRANULAR package, coupling/engine/lammps.py): the
+    same contacts, fix plate_friction (one shared force law) and coupling; each reads its
+    own input scripts (liggghts_inputs/, lammps_inputs/). The packing is the engine's too
+    when it is prepared by rain (LIGGGHTS only); the geometric packing is engine-free."""
+
+    name: str = "liggghts"
+
+    def __post_init__(self):
+        from coupling.engine import ENGINES
+        if self.name not in ENGINES:
+            raise ValueError(f"name must be one of {', '.join(repr(e) for e in ENGINES)}, got {self.name!r}")
+
+
 TABLES: dict[str, type] = {
     "cell": CellParams, "packing": PackingParams, "injection": InjectionParams, "gas": AirParams,
     "grains": GrainParams, "friction": FrictionParams, "numerics": NumericsParams,
-    "output": OutputParams, "measure": MeasureParams, "solver": SolverParams,
+    "output": OutputParams, "measure": MeasureParams, "solver": SolverParams, "engine": EngineParams,
 }
 REQUIRED_TABLES = ("cell", "injection")
 if tuple(TABLES) != CASE_TABLES:    # heleshaw prepare refuses unknown tables from that list
@@ -284,6 +301,7 @@ class Case:
     output: OutputParams
     measure: MeasureParams
     solver: SolverParams
+    engine: EngineParams
     overrides: dict = field(default_factory=dict)
 
     @property

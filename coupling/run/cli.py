@@ -63,6 +63,7 @@ def get_packing(case, comm):
     Under mpirun the packing must already be prepared (``heleshaw prepare CASE --np N``
     runs LIGGGHTS ranks of its own): the ranks of the run cannot start another mpirun.
     """
+    from coupling.engine import engine_class
     from coupling.prepare.driver import find_prepared, load_prepared, prepare_packing
 
     folder = case.packing_folder()
@@ -79,7 +80,10 @@ def get_packing(case, comm):
                     raise UserError(f"no up-to-date packing in {folder}: run 'heleshaw prepare {case.folder}' "
                                     f"(without mpirun) before 'mpirun ... heleshaw run'")
             else:
-                result = prepare_packing(case.cell, case.packing, folder, engine="library",
+                # the rain runs in this process only where the case's engine may share it
+                in_process = engine_class(case.engine.name).RAIN_IN_PROCESS
+                result = prepare_packing(case.cell, case.packing, folder,
+                                         engine="library" if in_process else "executable",
                                          log=lambda m: print(f"[prepare] {m}", file=sys.stderr))
         except (UserError, NumericalError) as exc:
             error = (type(exc), str(exc))
@@ -199,20 +203,19 @@ def claim_run_dir(run_dir: Path, numbered: bool) -> Path:
 def main(args: argparse.Namespace) -> int:
     from mpi4py import MPI
 
-    from coupling.engine.liggghts import plugin_path
+    from coupling.engine import engine_class
     from coupling.run.case import load_case
     from coupling.run.driver import default_run_dir, run_injection, run_with_status
 
     if getattr(args, "resume", None) or getattr(args, "branch", None):
         from coupling.run.resume import resume_main
-        plugin_path()           # a missing or stale fix plugin: one line, before the run is touched
-        return resume_main(args)
+        return resume_main(args)    # checks the run's engine before it touches the run
     if not args.case:
         raise UserError("give a CASE (or --resume RUN_DIR)")
     comm = MPI.COMM_WORLD
     rank = comm.Get_rank()
     case = load_case(args.case, parse_overrides(args.set))          # validates everything
-    plugin_path()               # a missing or stale fix plugin: one line, before anything is made
+    engine_class(case.engine.name).check_installed()   # a missing or stale fix plugin: one line, first
     numbered = not args.out                 # the default folder: numbered if taken
     run_dir = _on_root(comm, lambda: check_run_dir(Path(args.out) if args.out else default_run_dir(case),
                                                    numbered))

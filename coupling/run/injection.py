@@ -57,8 +57,8 @@ from coupling.run.filling import FROZEN_TYPE, fill_commands, wall_grains
 from coupling.run.gas import GasBudget, GridFields, OverlappedPressure, SyncPressure
 from coupling.run.observe import MOVING_SPEED_M_S, SETTLED_MOVING_FRACTION, RunObserver
 
-from coupling.resources import DATA as REPO  # holds liggghts_inputs/ (coupling/resources.py)
-LAYER_SCRIPT = REPO / "liggghts_inputs" / "hele_shaw_layer.in"
+#: the engines' script that sets the layer up (liggghts_inputs/ or lammps_inputs/)
+LAYER_SCRIPT_NAME = "hele_shaw_layer.in"
 
 #: The standing cell has settled when this fraction of the grains moves slower than
 #: FILL_SETTLED_SPEED_M_S [m/s]. A shrunk packing keeps compacting under its weight (its top
@@ -202,17 +202,21 @@ class InjectionRun:
                        title=f"heleshaw injection start, case {case.name}")
         self.comm.Barrier()
 
-    def _open_engine(self, data_file: Path, log_name: str = "log.liggghts"):
-        from coupling.engine import Liggghts
+    def _open_engine(self, data_file: Path, stage: str = ""):
+        """The case's engine on this packing, with the layer set up; its log is
+        log[.stage].<engine> in the run folder (log.liggghts, log.fill.lammps, ...)."""
+        from coupling.engine import engine_class
         case, nm, cell = self.case, self.case.numerics, self.case.cell
-        lmp = self.lmp = Liggghts(comm=self.comm, screen=False, log_path=self.run_dir / log_name)
+        engine = engine_class(case.engine.name)
+        log_name = ".".join(["log", *([stage] if stage else []), case.engine.name])
+        lmp = self.lmp = engine(comm=self.comm, screen=False, log_path=self.run_dir / log_name)
         lmp.set_variables({
             "data_file": data_file, "kn_N_per_m": repr(nm.kn_N_per_m), "gamman_per_s": repr(nm.gamman_per_s),
             "dt_s": repr(nm.dt_s), "skin_m": repr(nm.skin_m), "gamma": repr(case.friction.gamma),
             "lambda": repr(case.friction.janssen_lambda), "gap_m": repr(cell.gap_m),
             "gravity_m_s2": repr(case.friction.gravity_m_s2), "stress_every": case.friction.stress_every,
-            "stress_volume": case.friction.stress_volume})
-        lmp.file(LAYER_SCRIPT)
+            "stress_volume": case.friction.stress_volume, "density_kg_m2": repr(self.density)})
+        lmp.file(engine.input_script(LAYER_SCRIPT_NAME))
         # the open rim: grains whose centre passed it are removed (paper section II)
         lmp.command(f"region beyond_rim cylinder z 0 0 {cell.r_out_m!r} INF INF side out units box")
         return lmp
@@ -246,7 +250,7 @@ class InjectionRun:
             state = valve.load(path)
         state = self.comm.bcast(state, root=0)
         if state is None:                     # make it: fill, relax, open
-            self._open_engine(self.data_file, "log.fill.liggghts")
+            self._open_engine(self.data_file, "fill")
             tc = time.perf_counter()
             info = self._fill_stress()
             self.timers.dem_s += time.perf_counter() - tc

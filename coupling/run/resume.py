@@ -86,6 +86,7 @@ def resume_main(args) -> int:
     from mpi4py import MPI
 
     from coupling.run import checkpoint
+    from coupling.engine import engine_class
     from coupling.run.case import load_case
     from coupling.run.cli import parse_overrides
     from coupling.run.driver import run_with_status, write_status
@@ -107,6 +108,8 @@ def resume_main(args) -> int:
         raise UserError(f"{flag} {run_dir}: no checkpoint ({checkpoint.FILE}); the run wrote none "
                         f"([output] checkpoint_every_s, or it was killed before the first)")
     overrides = parse_overrides(args.set)
+    # a missing or stale fix plugin of the run's engine: one line, before the run is touched
+    engine_class(load_case(run_dir / "config.toml").engine.name).check_installed()
     if branch:
         check_branch_overrides(overrides)
         case = load_case(run_dir / "config.toml", overrides)     # validates the new values

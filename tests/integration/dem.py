@@ -1,7 +1,9 @@
-"""Small scenes on the real LIGGGHTS library, for the integration tests.
+"""Small scenes on the real engine libraries (LIGGGHTS, LAMMPS), for the integration tests.
 
-Every scene is the project's own setup script liggghts_inputs/hele_shaw_layer.in read
-on a data file written here, so the tests exercise exactly what the injection runs use.
+Every scene is the project's own setup script hele_shaw_layer.in of the engine
+(liggghts_inputs/ or lammps_inputs/) read on a data file written here, so the tests
+exercise exactly what the injection runs use. A test that takes the ``engine`` fixture
+(conftest.py) runs on both engines.
 """
 
 from __future__ import annotations
@@ -11,11 +13,16 @@ from pathlib import Path
 import numpy as np
 
 from coupling import resources
-from coupling.engine import Liggghts
+from coupling.engine import DemEngine, engine_class
 from coupling.engine.datafile import write_data
 
 REPO = Path(__file__).resolve().parents[2]
-LAYER_SCRIPT = resources.input_script("hele_shaw_layer.in")     # the one the runs read
+LAYER_SCRIPT = resources.input_script("hele_shaw_layer.in")     # the one the runs read (LIGGGHTS)
+
+
+def layer_script(engine: str = "liggghts") -> Path:
+    """The engine's hele_shaw_layer.in, the one its runs read."""
+    return engine_class(engine).input_script("hele_shaw_layer.in")
 
 RHO_GLASS = 2600.0      # kg/m^3
 GAP_M = 1e-3
@@ -37,8 +44,9 @@ def jittered_lattice(nside: int, seed: int):
     return x, y, r
 
 
-def open_scene(tmp_path: Path, x, y, r, types=None, *, box=None, comm=None, **variables) -> Liggghts:
-    """A Liggghts instance with the layer set up on these grains (screen off, log in tmp)."""
+def open_scene(tmp_path: Path, x, y, r, types=None, *, box=None, comm=None, engine: str = "liggghts",
+               **variables) -> DemEngine:
+    """An engine instance with the layer set up on these grains (screen off, log in tmp)."""
     x = np.asarray(x, float)
     y = np.asarray(y, float)
     r = np.broadcast_to(np.asarray(r, float), x.shape)
@@ -51,13 +59,13 @@ def open_scene(tmp_path: Path, x, y, r, types=None, *, box=None, comm=None, **va
         write_data(data, x, y, r, DENSITY_2D, box_m=box, types=types)
     if comm is not None:
         comm.Barrier()
-    lmp = Liggghts(comm=comm, screen=False, log_path=tmp_path / f"log.{rank}.liggghts")
-    lmp.set_variables({"data_file": data, **variables})
-    lmp.file(LAYER_SCRIPT)
+    lmp = engine_class(engine)(comm=comm, screen=False, log_path=tmp_path / f"log.{rank}.{engine}")
+    lmp.set_variables({"data_file": data, "density_kg_m2": repr(DENSITY_2D), **variables})
+    lmp.file(layer_script(engine))
     return lmp
 
 
-def by_id(lmp: Liggghts, array: np.ndarray) -> np.ndarray:
+def by_id(lmp: DemEngine, array: np.ndarray) -> np.ndarray:
     """Local per-atom array sorted by atom ID (a copy)."""
     order = np.argsort(lmp.id)
     return np.array(array[order])

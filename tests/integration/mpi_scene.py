@@ -1,6 +1,6 @@
 """A small packing driven by a drag toward its centre, for the 1-rank/2-rank comparison.
 
-Run as ``mpirun -np N python mpi_scene.py OUT.npz``: 400 grains on a jittered lattice,
+Run as ``mpirun -np N python mpi_scene.py OUT.npz [CHUNKS [ENGINE]]``: 400 grains on a jittered lattice,
 pulled toward the origin by a force proportional to the distance (in the role of the gas
 drag), compact into contact, so that contact stresses, the stress-dependent bound, static
 and sliding grains and ghost atoms across the rank boundary all take part. Writes the
@@ -21,8 +21,9 @@ comm = MPI.COMM_WORLD
 x, y, r = jittered_lattice(20, 12345)
 tmp = Path(comm.bcast(tempfile.mkdtemp() if comm.rank == 0 else None, root=0))
 box = (-0.02, 0.02, -0.02, 0.02)
+engine = sys.argv[3] if len(sys.argv) > 3 else "liggghts"
 with open_scene(tmp, x, y, r, box=box, comm=comm, kn_N_per_m=1000.0, gamman_per_s=5e3,
-                dt_s=5e-6) as lmp:
+                dt_s=5e-6, engine=engine) as lmp:
     for chunk in range(int(sys.argv[2]) if len(sys.argv) > 2 else 20):
         ids = lmp.id - 1
         f = lmp.external_forces("drag")

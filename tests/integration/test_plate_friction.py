@@ -1,5 +1,6 @@
-"""fix plate_friction on the real LIGGGHTS library: static friction, sliding friction,
-Janssen screening (paper eq. 1, 5, 6) and bad input.
+"""fix plate_friction on the real engine libraries, LIGGGHTS and LAMMPS (each test that
+takes ``engine`` runs on both: conftest.py): static friction, sliding friction, Janssen
+screening (paper eq. 1, 5, 6) and bad input.
 
 Units SI. A grain of diameter 1 mm has the column mass m = (2/3) rho_glass d pi r^2 and
 the weight-only friction bound B = gamma m g (eq. 1 with P_par = 0).
@@ -14,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from dem import GAP_M, LAYER_SCRIPT, REPO, by_id, grain_mass, open_scene
+from dem import GAP_M, REPO, by_id, grain_mass, layer_script, open_scene
 
 G = 9.81
 GAMMA = 0.25
@@ -23,12 +24,18 @@ M = float(grain_mass(R))
 B_WEIGHT = GAMMA * M * G
 
 
-def single_grain(tmp_path, **kw):
-    return open_scene(tmp_path, [0.0], [0.0], R, dt_s=5e-6, **kw)
+def single_grain(tmp_path, engine, **kw):
+    return open_scene(tmp_path, [0.0], [0.0], R, dt_s=5e-6, engine=engine, **kw)
 
 
-def test_grain_below_bound_does_not_move_in_1e5_steps(tmp_path):
-    with single_grain(tmp_path) as lmp:
+def run_script(engine, script, tmp_path):
+    """``heleshaw ENGINE SCRIPT`` in a child process (an input error ends the process)."""
+    return subprocess.run([sys.executable, "-m", "coupling.cli", engine, str(script)],
+                          capture_output=True, text=True, errors="replace", cwd=tmp_path, timeout=120)
+
+
+def test_grain_below_bound_does_not_move_in_1e5_steps(tmp_path, engine):
+    with single_grain(tmp_path, engine) as lmp:
         f = lmp.external_forces("drag")
         f[:] = 0.0
         # 0.999 of the bound, oblique, so both components are exercised
@@ -43,9 +50,9 @@ def test_grain_below_bound_does_not_move_in_1e5_steps(tmp_path):
         np.testing.assert_allclose(out[0, 3], B_WEIGHT, rtol=1e-12)
 
 
-def test_grain_above_bound_accelerates_at_expected_rate(tmp_path):
+def test_grain_above_bound_accelerates_at_expected_rate(tmp_path, engine):
     dt, n = 5e-6, 4000
-    with single_grain(tmp_path) as lmp:
+    with single_grain(tmp_path, engine) as lmp:
         f = lmp.external_forces("drag")
         f[:] = 0.0
         f[0, 0] = 3.0 * B_WEIGHT
@@ -58,11 +65,11 @@ def test_grain_above_bound_accelerates_at_expected_rate(tmp_path):
         assert lmp.fix_scalar("fric") == 1.0
 
 
-def test_sliding_grain_decelerates_at_gamma_g_and_stops_where_theory_says(tmp_path):
+def test_sliding_grain_decelerates_at_gamma_g_and_stops_where_theory_says(tmp_path, engine):
     dt, v0 = 5e-6, 0.1
     t_stop = v0 / (GAMMA * G)                 # 40.8 ms
     d_stop = v0 ** 2 / (2 * GAMMA * G)        # 2.039 mm
-    with single_grain(tmp_path) as lmp:
+    with single_grain(tmp_path, engine) as lmp:
         lmp.external_forces("drag")[:] = 0.0
         lmp.command(f"velocity all set {v0} 0 0 units box")
         n_half = int(0.5 * t_stop / dt)
@@ -84,7 +91,7 @@ def test_sliding_grain_decelerates_at_gamma_g_and_stops_where_theory_says(tmp_pa
 
 
 @pytest.mark.parametrize("every, volume", [(1, "column"), (4, "column"), (1, "sphere")])
-def test_janssen_screening_along_a_loaded_chain(tmp_path, every, volume):
+def test_janssen_screening_along_a_loaded_chain(tmp_path, every, volume, engine):
     """A line of grains pushed at one end against a fixed grain: with the friction fully
     mobilised, eq. (1) with the stress of eq. (6) makes the contact force decay as
     exp(-x/L). Continuum: L = 2 d / (gamma lambda) (P_par = sigma_xx/2 in a line);
@@ -97,7 +104,7 @@ def test_janssen_screening_along_a_loaded_chain(tmp_path, every, volume):
     types[-1] = 2                                   # the anchor
     kn, F0 = 2000.0, 2e-3                           # overlaps ~1e-6 m = 1e-3 d
     with open_scene(tmp_path, x, np.zeros(n), R, types, kn_N_per_m=kn, gamman_per_s=2e4,
-                    dt_s=2e-6, gravity_m_s2=0.0, **{"lambda": lam}) as lmp:
+                    dt_s=2e-6, gravity_m_s2=0.0, engine=engine, **{"lambda": lam}) as lmp:
         lmp.commands(f"""
             group head id 1
             variable push equal ramp(0.0,{F0})
@@ -143,7 +150,7 @@ def test_janssen_screening_along_a_loaded_chain(tmp_path, every, volume):
     ("gamma 0.25 lambda 1 gap 0.001 every 0x10", "'every' must be an integer >= 1, got '0x10'"),
     ("gamma 0.25 lambda 1 gap 0.001 gamma 0.5", "keyword 'gamma' given twice"),
 ])
-def test_bad_arguments_give_a_liggghts_error_naming_them(tmp_path, args, message):
+def test_bad_arguments_give_an_engine_error_naming_them(tmp_path, args, message, engine):
     script = tmp_path / "bad.in"
     script.write_text(f"""
 units si
@@ -154,25 +161,23 @@ region box block -0.01 0.01 -0.01 0.01 -0.001 0.001 units box
 create_box 1 box
 fix fric all plate_friction {args}
 """)
-    proc = subprocess.run([sys.executable, "-m", "coupling.cli", "liggghts", str(script)],
-                          capture_output=True, text=True, errors="replace", cwd=tmp_path, timeout=120)
+    proc = run_script(engine, script, tmp_path)
     assert proc.returncode != 0
     out = proc.stdout + proc.stderr
     assert "ERROR: Fix plate_friction (id fric)" in out and message in out, out
 
 
-def test_fix_order_is_enforced(tmp_path):
-    with open_scene(tmp_path, [0.0], [0.0], R):   # writes scene.data
+def test_fix_order_is_enforced(tmp_path, engine):
+    with open_scene(tmp_path, [0.0], [0.0], R, engine=engine):   # writes scene.data
         pass
     script = tmp_path / "order.in"
     script.write_text(f"""
 variable data_file string {tmp_path / 'scene.data'}
-include {LAYER_SCRIPT}
+include {layer_script(engine)}
 fix late mobile addforce 1e-6 0 0
 run 1
 """)
-    proc = subprocess.run([sys.executable, "-m", "coupling.cli", "liggghts", str(script)],
-                          capture_output=True, text=True, errors="replace", cwd=tmp_path, timeout=120)
+    proc = run_script(engine, script, tmp_path)
     out = proc.stdout + proc.stderr
     assert proc.returncode != 0 and "fix 'late' (style addforce) is defined after it" in out, out
 
@@ -182,19 +187,18 @@ run 1
     ("cgs", "gravity 981.0", None),
     ("si", "", None),
 ])
-def test_default_gravity_needs_units_si(tmp_path, units, gravity, error):
+def test_default_gravity_needs_units_si(tmp_path, units, gravity, error, engine):
     """Without keyword gravity the fix uses 9.81, m/s^2: with other units it stops at the
     start of the run instead of bounding the friction with a weight off by the unit factor."""
-    with open_scene(tmp_path, [0.0], [0.0], R):   # writes scene.data
+    with open_scene(tmp_path, [0.0], [0.0], R, engine=engine):   # writes scene.data
         pass
-    layer = LAYER_SCRIPT.read_text()
+    layer = layer_script(engine).read_text()
     for old, new in (("units           si", f"units           {units}"), ("gravity ${gravity_m_s2} ", gravity + " ")):
         assert layer.count(old) == 1, old
         layer = layer.replace(old, new)
     script = tmp_path / "units.in"
     script.write_text(f"variable data_file string {tmp_path / 'scene.data'}\n{layer}\nrun 1\n")
-    proc = subprocess.run([sys.executable, "-m", "coupling.cli", "liggghts", str(script)],
-                          capture_output=True, text=True, errors="replace", cwd=tmp_path, timeout=120)
+    proc = run_script(engine, script, tmp_path)
     out = proc.stdout + proc.stderr
     if error is None:
         assert proc.returncode == 0 and "ERROR" not in out, out
@@ -202,32 +206,36 @@ def test_default_gravity_needs_units_si(tmp_path, units, gravity, error):
         assert proc.returncode != 0 and "ERROR: Fix plate_friction (id fric)" in out and error in out, out
 
 
-def test_error_reaches_user_when_screen_is_off(tmp_path):
+def test_error_reaches_user_when_screen_is_off(tmp_path, engine):
     code = (
-        "from coupling.engine import Liggghts\n"
-        "lmp = Liggghts(screen=False)\n"
+        "from coupling.engine import open_engine\n"
+        f"lmp = open_engine({engine!r}, screen=False)\n"
         "lmp.command('units si')\n"
         "lmp.command('this_is_not_a_command 1')\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, errors="replace",
                           cwd=tmp_path, timeout=120)
     assert proc.returncode != 0
-    assert "LIGGGHTS ERROR" in proc.stderr and "this_is_not_a_command" in proc.stderr, proc.stderr
+    assert f"{engine.upper()} ERROR" in proc.stderr and "this_is_not_a_command" in proc.stderr, proc.stderr
 
 
-def test_missing_library_gives_install_hint(tmp_path):
-    env = dict(os.environ, HELESHAW_LIGGGHTS_LIBRARY=str(tmp_path / "nope.so"))
-    proc = subprocess.run([sys.executable, "-m", "coupling.cli", "liggghts", str(LAYER_SCRIPT)],
+@pytest.mark.parametrize("name, env_var, hint", [
+    ("liggghts", "HELESHAW_LIGGGHTS_LIBRARY", "apt-get install liggghts"),
+    ("lammps", "HELESHAW_LAMMPS_LIBRARY", "apt-get install lammps liblammps-dev"),
+])
+def test_missing_library_gives_install_hint(tmp_path, name, env_var, hint):
+    env = dict(os.environ, **{env_var: str(tmp_path / "nope.so")})
+    proc = subprocess.run([sys.executable, "-m", "coupling.cli", name, str(layer_script(name))],
                           capture_output=True, text=True, errors="replace", env=env, cwd=tmp_path, timeout=120)
     assert proc.returncode == 2
-    assert "apt-get install liggghts" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert hint in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
 
 
-def _run_scene(tmp_path, nranks):
+def _run_scene(tmp_path, nranks, engine="liggghts"):
     out = tmp_path / f"scene_{nranks}.npz"
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                OMPI_MCA_rmaps_base_oversubscribe="1")
     cmd = ["mpirun", "-np", str(nranks), sys.executable,
-           str(REPO / "tests" / "integration" / "mpi_scene.py"), str(out), "16"]
+           str(REPO / "tests" / "integration" / "mpi_scene.py"), str(out), "16", engine]
     proc = subprocess.run(cmd, capture_output=True, text=True, errors="replace", env=env,
                           timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -235,14 +243,15 @@ def _run_scene(tmp_path, nranks):
 
 
 @pytest.mark.mpi
-def test_same_results_on_one_and_two_ranks(tmp_path):
+@pytest.mark.parametrize("name", ["liggghts", "lammps"])
+def test_same_results_on_one_and_two_ranks(tmp_path, name):
     """8000 steps of a packing jamming under a central pull, split over 2 ranks.
 
     Identical to round-off: the ranks sum contact forces in another order, and in a
     jamming packing such differences grow chaotically (measured here: 2e-15 m after
     8000 steps, 6e-8 m after 9000), as in any DEM code; the state compared here is the
     last one before that growth, with 25 grains stuck, 375 sliding, 329 under stress."""
-    one, two = _run_scene(tmp_path, 1), _run_scene(tmp_path, 2)
+    one, two = _run_scene(tmp_path, 1, name), _run_scene(tmp_path, 2, name)
     assert one["id"].size == two["id"].size == 400
     # grains pressed together: stresses and both friction states present
     assert np.count_nonzero(one["fric"][:, 0] > 0.0) > 100

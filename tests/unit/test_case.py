@@ -51,12 +51,19 @@ overpressure_pa = 100.0
     ("[friction]\ngamma = -0.1", "gamma must be >= 0"),
     ("[gravity]\ng = 9.81", "unknown table [gravity]"),
     ("[output]\nsnapshot_every_s = 1e-6", "shorter than the shortest coupling interval"),
+    ("[engine]\nname = \"lammps3\"", "name must be one of 'liggghts', 'lammps', got 'lammps3'"),
 ])
 def test_bad_cases_are_refused_by_name(tmp_path, extra, message):
     with pytest.raises(UserError) as exc:
         load_case(_write(tmp_path, BASE + extra))
     assert message in str(exc.value)
     assert "case.toml" in str(exc.value)
+
+
+def test_the_engine_is_liggghts_unless_the_case_names_lammps(tmp_path):
+    assert load_case(_write(tmp_path, BASE)).engine.name == "liggghts"
+    case = load_case(_write(tmp_path, BASE + '[engine]\nname = "lammps"\n'))
+    assert case.engine.name == "lammps" and 'name = "lammps"' in case.to_toml()
 
 
 def test_missing_required_parts(tmp_path):
