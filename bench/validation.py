@@ -129,6 +129,8 @@ RUNS = [
         {**LONG, **NO_FILL, "friction.gamma": 1.0, "injection.duration_s": 0.15, **NEW_EXCHANGE}),
     Run("C100_3k", "stress-free (paper IV.B), gamma = 1.0, 3 kPa", 3000, PAPER_PREP,
         {**LONG, **NO_FILL, "friction.gamma": 1.0, "injection.duration_s": 0.12, **NEW_EXCHANGE}),
+    Run("C100_3k_long", "C100_3k continued from its 0.1 s checkpoint to 0.35 s (settled at 0.25 s)", 3000,
+        PAPER_PREP, {"injection.duration_s": 0.35}, branch="C100_3k"),
     Run("C075_3k", "the same at 3 kPa (the paper: fingers, breakthrough by ~0.3 s)", 3000, PAPER_PREP,
         {**LONG, **NO_FILL, "friction.gamma": 0.75, "injection.duration_s": 0.15, **NEW_EXCHANGE}),
     # the layer filled at rest holds at 3 kPa: where does it give way? (new exchange defaults)
@@ -468,8 +470,40 @@ def report(runs_dir: Path) -> None:
             body = body[:body.index(sw_start)] + block + body[body.index(sw_end) + len(sw_end):]
         else:
             body += "\n" + block + "\n"
+    cal_start, cal_end = "<!-- calibration:begin -->", "<!-- calibration:end -->"
+    lines = calibration_section(runs_dir)
+    if lines:
+        block = "\n".join([cal_start, "", *lines, "", cal_end])
+        if cal_start in body and cal_end in body:
+            body = body[:body.index(cal_start)] + block + body[body.index(cal_end) + len(cal_end):]
+        else:
+            body += "\n" + block + "\n"
     DOC.write_text(body)
     print(f"wrote {DOC} ({len(rows)} runs)")
+
+
+def calibration_section(runs_dir: Path) -> list[str]:
+    """The gamma bisection of bench/calibrate_gamma.py (RUNS_DIR/calibration.json)."""
+    f = runs_dir / "calibration.json"
+    if not f.is_file():
+        return []
+    rec = json.loads(f.read_text())
+    out = ["Automated search (`.venv/bin/python bench/calibrate_gamma.py --runs-dir RUNS --lo 0.75 --hi 1.0 "
+           "--steps 3`): the stress-free preparation, gamma bisected until the layer settles at 2 kPa "
+           "(within 0.15 s, no grain out, at most 1 % moving) and a finger breaks through at 3 kPa "
+           "(within 0.35 s).", "",
+           "| gamma | 2 kPa | regime | r_i [mm] | moving at end | removed | 3 kPa | regime | r_i [mm] | "
+           "moving at end | removed | ended |", "|" + " --- |" * 12]
+    for g, t in sorted(rec.get("tried", {}).items(), key=lambda kv: float(kv[0])):
+        lo, hi = t["low"], t["high"]
+        out.append(f"| {g} | {lo['verdict']} | {lo['regime']} | {_fmt(1e3 * (lo['r_i_m'] or float('nan')))} | "
+                   f"{100 * lo.get('moving_fraction_end', float('nan')):.2f} % | {lo['removed']} | {hi['verdict']} | "
+                   f"{hi['regime']} | {_fmt(1e3 * (hi['r_i_m'] or float('nan')))} | "
+                   f"{100 * hi.get('moving_fraction_end', float('nan')):.1f} % | {hi['removed']} | {hi['end_reason']} |")
+    res = rec.get("result") or {}
+    if res:
+        out += ["", f"Result: {json.dumps(res)}"]
+    return out
 
 
 def main(argv=None):
