@@ -116,9 +116,17 @@ class CellGrid:
         return np.meshgrid(self.xc, self.yc, indexing="xy")
 
     def radius(self) -> NDArray[np.float64]:
-        """Distance of each cell centre from the cell axis [m], shape (n, n)."""
-        X, Y = self.centres()
-        return np.hypot(X, Y)
+        """Distance of each cell centre from the cell axis [m], shape (n, n), read-only.
+
+        Computed once per grid and kept: the measures ask for it about ten times per
+        snapshot, 0.26 s each on the full-scale measure raster (issue 11)."""
+        cached = self.__dict__.get("_radius")
+        if cached is None:
+            X, Y = self.centres()
+            cached = np.hypot(X, Y)
+            cached.flags.writeable = False
+            object.__setattr__(self, "_radius", cached)
+        return cached
 
     # --- masks by cell centre ------------------------------------------------------------
     def inlet_mask(self) -> NDArray[np.bool_]:

@@ -519,6 +519,8 @@ class InjectionRun:
             summary = self.comm.bcast(summary, root=0)
         finally:
             _restore_signals(handlers)
+            if obs is not None:
+                obs.close(raise_errors=False)      # the snapshot writes in flight land on disk
             if gas:
                 gas.close()
             if self.lmp is not None:

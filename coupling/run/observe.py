@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -132,6 +133,45 @@ class RunObserver:
         self.measurer: Measurer | None = None
         self.ts: TimeseriesWriter | None = None
         self.progress = Progress(progress_total_s, case.output.progress and rank == 0)
+        # Snapshot files (npz, VTK) are written by one background thread while the run goes
+        # on: compressing and writing release the GIL, and so does the engine's run command,
+        # so the writing overlaps the DEM (issue 11: snapshots off the critical path). The
+        # measures stay in the run's thread: whether the run stops at this snapshot needs them.
+        self._writer: ThreadPoolExecutor | None = None
+        self._pending: list[Future] = []
+
+    def _write_in_background(self, fn, *args) -> None:
+        self._check_writes(wait=False)
+        if self._writer is None:
+            self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="heleshaw-snapshots")
+        self._pending.append(self._writer.submit(fn, *args))
+
+    def _check_writes(self, wait: bool) -> None:
+        """Raise the error of a failed write; with ``wait``, first wait for every write."""
+        keep = []
+        for f in self._pending:
+            if wait or f.done():
+                f.result()          # re-raises the writer's exception here, in the run's thread
+            else:
+                keep.append(f)
+        self._pending = keep
+
+    def flush(self) -> None:
+        """Wait until every snapshot handed to the writer is on disk (checkpoints, the end)."""
+        self._check_writes(wait=True)
+
+    def close(self, raise_errors: bool = True) -> None:
+        """Flush and stop the writer thread (the run's end; after another error, with
+        ``raise_errors=False``, the writes in flight still finish but cannot mask it)."""
+        try:
+            self.flush()
+        except Exception:
+            if raise_errors:
+                raise
+        finally:
+            if self._writer is not None:
+                self._writer.shutdown(wait=True)
+                self._writer = None
 
     def observe(self, run, t_s: float, pressure, fields) -> dict[str, Any] | None:
         """Snapshot ``index`` at ``t_s`` [s] of ``run`` (an InjectionRun: its engine, grains
@@ -154,10 +194,12 @@ class RunObserver:
             fields = deposit(grid, grains["x_m"], grains["y_m"], grains["r_m"], grains["vx_m_s"], grains["vy_m_s"])
         if pressure is None:
             pressure = np.full(grid.shape, case.injection.p_atm_pa)
+        # own copies of the fields: the writer thread reads them while the run steps on
         snap = {
             "t_s": t_s, "r_in_m": cell.r_in_m, "r_out_m": cell.r_out_m, "h_m": grid.h_m,
-            "grid_margin_m": grid.margin_m,
-            "pressure_pa": pressure, "solid_fraction_2d": fields[0], "ux_m_s": fields[1], "uy_m_s": fields[2],
+            "grid_margin_m": grid.margin_m, "pressure_pa": np.array(pressure, copy=True),
+            "solid_fraction_2d": np.array(fields[0], copy=True), "ux_m_s": np.array(fields[1], copy=True),
+            "uy_m_s": np.array(fields[2], copy=True),
             "permeability_m2": permeability_from_solid_fraction_2d(fields[0], case.gas.bead_radius_m,
                                                                    case.gas.rho_min_3d),
             "overpressure_pa": case.injection.overpressure_pa, "p_atm_pa": case.injection.p_atm_pa,
@@ -165,13 +207,11 @@ class RunObserver:
             **{k: grains[k] for k in ("id", "x_m", "y_m", "r_m", "vx_m_s", "vy_m_s", "p_par_pa", "friction_N",
                                      "sliding", "fx_drag_N", "fy_drag_N")},
         }
-        write_snapshot(self.run_dir, index, **snap)
         snapshot = Snapshot(index=index, arrays={k: np.asarray(v) for k, v in snap.items()})
+        self._write_in_background(self._write_files, index, snap, snapshot)
         if self.measurer is None:
             self.measurer = Measurer(snapshot, case.measure)
         values = self.measurer.measure(snapshot)
-        if case.output.vtk:
-            write_vtk(self.run_dir, snapshot)
         row = {"t_s": t_s, **values}
         solver, gas = run.solver, run.gas
         if solver is not None:
@@ -200,8 +240,15 @@ class RunObserver:
         self.progress.update(t_s, row.get("r_i_m", float("nan")), run.n_removed, row.get("regime"))
         return row
 
+    def _write_files(self, index: int, snap: dict[str, Any], snapshot: Snapshot) -> None:
+        write_snapshot(self.run_dir, index, **snap)
+        if self.case.output.vtk:
+            write_vtk(self.run_dir, snapshot)
+
     def state(self) -> dict[str, Any]:
-        """What a checkpoint keeps of the observer (rank 0)."""
+        """What a checkpoint keeps of the observer (rank 0); the snapshots it counts are on
+        disk when it returns."""
+        self.flush()
         return {"index": self.index, "rows": self.rows, "columns": self.ts.columns if self.ts else None}
 
     def restore(self, state: dict[str, Any]) -> None:
@@ -232,6 +279,7 @@ class RunObserver:
         self.progress.done()
         if self.rank != 0:
             return None
+        self.close()            # every snapshot on disk before the summary says the run ended
         case, rows = self.case, self.rows
         measures = run_measures(rows, case.measure, case.cell.r_out_m)
         last = rows[-1]
