@@ -32,8 +32,15 @@ DATA = Path(__file__).resolve().parent / "data"
 ENV_PLUGIN = "HELESHAW_PLUGIN_LIBRARY"
 
 PLUGIN_LIBRARY = Path("build") / "libheleshaw_fixes.so"   # relative to the plugin folder
-#: per engine: its plugin library (relative to the plugin folder) and its input-script folder
+#: per engine: its plugin library (relative to the plugin folder), what that library is
+#: built from (globs in the plugin folder: the prerequisites of its make rule, the shared
+#: force law plate_friction_law.h among them), the variable that overrides its path, the
+#: Debian package of its headers, its input-script folder and how messages name it
 PLUGIN_LIBRARIES = {"liggghts": PLUGIN_LIBRARY, "lammps": Path("build") / "libheleshaw_lammps_fixes.so"}
+PLUGIN_SOURCES = {"liggghts": ("*.cpp", "*.h"),
+                  "lammps": ("lammps/*.cpp", "lammps/*.h", "lammps/compat/*/*.h", "plate_friction_law.h")}
+PLUGIN_ENV = {"liggghts": ENV_PLUGIN, "lammps": "HELESHAW_LAMMPS_PLUGIN_LIBRARY"}
+DEV_PACKAGES = {"liggghts": "libliggghts-dev", "lammps": "liblammps-dev"}
 INPUT_FOLDERS = {"liggghts": "liggghts_inputs", "lammps": "lammps_inputs"}
 ENGINE_LABELS = {"liggghts": "LIGGGHTS", "lammps": "LAMMPS"}
 
@@ -76,36 +83,31 @@ def fix_doc() -> Path:
 
 
 def _plugin_sources(folder: Path, engine: str = "liggghts") -> list[Path]:
-    """What an engine's plugin is built from (the prerequisites of its make rule): for
-    LIGGGHTS the folder's own sources, for LAMMPS those of lammps/ (and its compat/ headers);
-    both include the shared force law plate_friction_law.h and the Makefile."""
-    if engine == "lammps":
-        sub = folder / "lammps"
-        files = [*sub.glob("*.cpp"), *sub.glob("*.h"), *sub.glob("compat/*/*.h"), folder / "plate_friction_law.h"]
-    else:
-        files = [*folder.glob("*.cpp"), *folder.glob("*.h")]
+    """What an engine's plugin is built from (the prerequisites of its make rule)."""
+    files = [f for pattern in PLUGIN_SOURCES[engine] for f in folder.glob(pattern)]
     return [p for p in (*files, folder / "Makefile") if p.is_file()]
 
 
 def plugin_library(engine: str = "liggghts") -> Path:
     """Path of an engine's plugin library to load.
 
-    For LIGGGHTS ``$HELESHAW_PLUGIN_LIBRARY`` if set (it must exist); else the package's own
-    ``fix_plate_friction/build/libheleshaw_fixes.so`` (``libheleshaw_lammps_fixes.so`` for
-    LAMMPS), which must exist and, in a checkout, be newer than its sources.
-    ResourceMissing (one line, naming the build command) otherwise.
+    ``$HELESHAW_PLUGIN_LIBRARY`` (LIGGGHTS; ``$HELESHAW_LAMMPS_PLUGIN_LIBRARY`` for LAMMPS)
+    if set (it must exist); else the package's own ``fix_plate_friction/build/
+    libheleshaw_fixes.so`` (``libheleshaw_lammps_fixes.so``), which must exist and, in a
+    checkout, be newer than its sources. ResourceMissing (one line, naming the build
+    command) otherwise.
     """
-    env = os.environ.get(ENV_PLUGIN) if engine == "liggghts" else None
+    var = PLUGIN_ENV[engine]
+    env = os.environ.get(var)
     if env:
         if not Path(env).is_file():
-            raise ResourceMissing(f"{ENV_PLUGIN}={env} does not exist: unset it, or build the plugin "
+            raise ResourceMissing(f"{var}={env} does not exist: unset it, or build the plugin "
                                   f"with '{build_command()}' and point it there")
         return Path(env)
     path = plugin_dir() / PLUGIN_LIBRARIES[engine]
     if not path.is_file():
-        dev = "libliggghts-dev" if engine == "liggghts" else "liblammps-dev"
         raise ResourceMissing(f"fix plugin not found at {path}: build it with '{build_command()}' "
-                              f"(needs g++, libopenmpi-dev, {dev}; ./install.sh does it all)")
+                              f"(needs g++, libopenmpi-dev, {DEV_PACKAGES[engine]}; ./install.sh does it all)")
     if in_checkout():
         # an installed copy is not checked: its files all carry the time they were unpacked
         mtime = path.stat().st_mtime

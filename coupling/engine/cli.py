@@ -11,14 +11,13 @@ import argparse
 from pathlib import Path
 
 from coupling.errors import UserError
-
-_LABELS = {"liggghts": "LIGGGHTS", "lammps": "LAMMPS"}
+from coupling.resources import ENGINE_LABELS
 
 
 def add_parser(subparsers) -> None:
     from coupling.engine import ENGINES
     for name in ENGINES:
-        label = _LABELS[name]
+        label = ENGINE_LABELS[name]
         p = subparsers.add_parser(
             name, help=f"run a {label} input script with fix plate_friction available",
             description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
