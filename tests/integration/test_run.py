@@ -195,7 +195,9 @@ def test_killed_run_is_marked_incomplete_and_its_files_are_readable(tmp_path, ti
 
 
 @pytest.mark.mpi
-def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing):
+@pytest.mark.parametrize("name", ["liggghts", "lammps"])
+def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing, name):
+    """The serial LIGGGHTS run against 2 ranks of either engine (mpirun: a process of its own)."""
     folder, packing = tiny_packing
     one, _, case = run_case(tmp_path / "one", tiny_packing, injection={"overpressure_pa": 70.0,
                                                                        "duration_s": 0.01})
@@ -207,8 +209,8 @@ def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing):
                OMPI_MCA_rmaps_base_oversubscribe="1")
     out = tmp_path / "two"
     proc = subprocess.run(["mpirun", "-np", "2", sys.executable, "-m", "coupling.cli", "run", str(case_dir),
-                           "--out", str(out)], capture_output=True, text=True, errors="replace", env=env,
-                          timeout=600)
+                           "--out", str(out), "--set", f'engine.name="{name}"'],
+                          capture_output=True, text=True, errors="replace", env=env, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     two = json.loads((out / "summary.json").read_text())
     assert two["mpi_ranks"] == 2 and one.summary["mpi_ranks"] == 1
