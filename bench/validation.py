@@ -131,6 +131,10 @@ RUNS = [
         {**LONG, **NO_FILL, "friction.gamma": 1.0, "injection.duration_s": 0.12, **NEW_EXCHANGE}),
     Run("C100_3k_long", "C100_3k continued from its 0.1 s checkpoint to 0.35 s (settled at 0.25 s)", 3000,
         PAPER_PREP, {"injection.duration_s": 0.35}, branch="C100_3k"),
+    # does the porosity smoothing keep the 3 kPa cavity round? (stopped at 60 ms: the same as C100_3k)
+    Run("C100_3k_nosmooth", "C100_3k without the porosity smoothing (smoothing_passes 0)", 3000, PAPER_PREP,
+        {**LONG, **NO_FILL, "friction.gamma": 1.0, "injection.duration_s": 0.15, **NEW_EXCHANGE,
+         "numerics.smoothing_passes": 0}),
     Run("C075_3k", "the same at 3 kPa (the paper: fingers, breakthrough by ~0.3 s)", 3000, PAPER_PREP,
         {**LONG, **NO_FILL, "friction.gamma": 0.75, "injection.duration_s": 0.15, **NEW_EXCHANGE}),
     # the layer filled at rest holds at 3 kPa: where does it give way? (new exchange defaults)
