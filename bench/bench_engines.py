@@ -39,7 +39,10 @@ def child(engine: str, side: int, steps: int, repeats: int) -> None:
     comm = MPI.COMM_WORLD
     x, y, r = build(side)
     tmp = Path(comm.bcast(tempfile.mkdtemp() if comm.rank == 0 else None, root=0))
-    half = 0.5 * side * 1e-3 + 5e-3
+    # a wide box: without the fix the lattice's initial overlaps spread it out over the
+    # timed runs; a few edge grains still leave it, which LIGGGHTS ignores by default and
+    # LAMMPS stops at ("Lost atoms"): both ignore it here (thermo_modify lost ignore)
+    half = 0.5 * side * 1e-3 + 0.05
     times: dict[str, list[float]] = {"plain": [], "fix": []}
     with open_scene(tmp, x, y, r, box=(-half, half, -half, half), comm=comm, kn_N_per_m=1000.0,
                     gamman_per_s=2e4, dt_s=5e-6, engine=engine) as lmp:
@@ -54,6 +57,7 @@ def child(engine: str, side: int, steps: int, repeats: int) -> None:
 
         set_drag()
         lmp.command("thermo_style custom step atoms")
+        lmp.command("thermo_modify lost ignore norm no")
         lmp.command("unfix fric")
         lmp.command("run 200")
         for _ in range(repeats):
@@ -71,8 +75,9 @@ def child(engine: str, side: int, steps: int, repeats: int) -> None:
                 times[mode].append(comm.allreduce(time.perf_counter() - t0, op=MPI.MAX))
                 if mode == "fix":
                     lmp.command("unfix fric")
+        n_end = lmp.natoms
     if comm.rank == 0:
-        print("RESULT " + json.dumps({"n": n, **{m: min(t) for m, t in times.items()}}), flush=True)
+        print("RESULT " + json.dumps({"n": n, "n_end": n_end, **{m: min(t) for m, t in times.items()}}), flush=True)
 
 
 def main() -> int:
@@ -102,7 +107,9 @@ def main() -> int:
                 return 1
             res[(engine, ranks)] = json.loads(line[0][7:])
     n = next(iter(res.values()))["n"]
-    print(f"grains {n}, {args.steps} steps per timed run, best of {args.repeats} (wall, slowest rank)")
+    ends = ", ".join(f"{e} {k}: {v['n_end']}" for (e, k), v in res.items())
+    print(f"grains {n} ({ends} at the end), {args.steps} steps per timed run, "
+          f"best of {args.repeats} (wall, slowest rank)")
     print(f"{'engine':<10}{'ranks':>6}{'plain s':>9}{'fix s':>8}{'plain grain-steps/s':>21}"
           f"{'fix grain-steps/s':>19}{'fix/plain':>11}")
     for (engine, ranks), v in res.items():
