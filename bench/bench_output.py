@@ -6,9 +6,12 @@ Replays the snapshots of a finished run (e.g. a full-scale one) through the two 
 handling a snapshot, interleaved, and prints the time the run's thread spends per snapshot:
 
   sequential   as before issue 11: write the npz (and VTK) in the run's thread, then
-               measure, with the grid radius recomputed at each ask (no cache)
+               measure, with the grid radius recomputed at each ask (no cache) and the
+               region dilations and hole fills on the whole measure raster
   background   as now: the npz (and VTK) handed to the writer thread of RunObserver,
-               measured in the run's thread with the grid radius cached
+               measured in the run's thread with the grid radius cached and the morphology
+               on the regions' bounding boxes (coupling/measure/regions.dilate, fill_holes:
+               the same pixels)
 
 The background writes still cost CPU, on the other core (the DEM has one, the pressure
 solve the other, in a serial run with overlap_pressure). Divide by the DEM time per
@@ -30,7 +33,19 @@ sys.path.insert(0, str(REPO))
 
 from coupling.io import read_snapshot, write_snapshot, write_vtk  # noqa: E402
 from coupling.io.snapshots import snapshot_paths  # noqa: E402
-from coupling.measure import MeasureParams, Measurer  # noqa: E402
+from coupling.measure import MeasureParams, Measurer, regions  # noqa: E402
+
+CROPPED = (regions.dilate, regions.fill_holes)
+
+
+def _whole_raster(on: bool) -> None:
+    """The morphology of regions.py on the whole raster (before issue 11), or cropped (now)."""
+    from scipy import ndimage
+    if on:
+        regions.dilate = lambda mask, structure: ndimage.binary_dilation(mask, structure=structure)
+        regions.fill_holes = lambda mask: ndimage.binary_fill_holes(mask, structure=regions._FOUR)
+    else:
+        regions.dilate, regions.fill_holes = CROPPED
 
 
 def _drop_radius_cache(m: Measurer) -> None:
@@ -66,10 +81,12 @@ def main() -> int:
             for i, s in enumerate(snaps):
                 t0 = time.perf_counter()
                 if mode == "sequential":
+                    _whole_raster(True)
                     _drop_radius_cache(m)
                     files(i, s)
                     m.measure(s)
                     _drop_radius_cache(m)
+                    _whole_raster(False)
                 else:
                     pending.append(writer.submit(files, i, s))
                     m.measure(s)

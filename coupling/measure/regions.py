@@ -23,6 +23,41 @@ def disk_footprint(radius_px: float) -> np.ndarray:
     return (o[:, None] ** 2 + o[None, :] ** 2) <= radius_px ** 2 + 1e-9
 
 
+def _box(mask: np.ndarray, margin: int) -> tuple[slice, slice] | None:
+    """The bounding box of ``mask``'s True pixels grown by ``margin`` (clipped), or None."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    return (slice(max(rows[0] - margin, 0), min(rows[-1] + margin + 1, mask.shape[0])),
+            slice(max(cols[0] - margin, 0), min(cols[-1] + margin + 1, mask.shape[1])))
+
+
+def dilate(mask: np.ndarray, structure: np.ndarray) -> np.ndarray:
+    """``ndimage.binary_dilation(mask, structure)``, computed on the bounding box of the mask
+    only (the same pixels: a dilation reaches no farther than the structure's half-width). The
+    regions of a run are small against the measure raster (3 614^2 pixels at full scale):
+    the whole-raster dilations were most of a snapshot's measuring time (issue 11)."""
+    half = max(structure.shape) // 2 + 1
+    box = _box(mask, half)
+    out = np.zeros_like(mask, dtype=bool)
+    if box is not None:
+        out[box] = ndimage.binary_dilation(mask[box], structure=structure)
+    return out
+
+
+def fill_holes(mask: np.ndarray) -> np.ndarray:
+    """``ndimage.binary_fill_holes(mask, _FOUR)`` on the mask's bounding box grown by one
+    pixel: the same pixels (a background pixel of that box is outside every hole exactly
+    when it is 4-connected to the box's border, which is all background and joins the
+    background beyond the box)."""
+    box = _box(mask, 1)
+    out = np.zeros_like(mask, dtype=bool)
+    if box is not None:
+        out[box] = ndimage.binary_fill_holes(mask[box], structure=_FOUR)
+    return out
+
+
 def components_touching(mask: np.ndarray, seed: np.ndarray) -> np.ndarray:
     """Union of the 4-connected components of ``mask`` that contain a pixel of ``seed``."""
     lab, _ = ndimage.label(mask, structure=_FOUR)
@@ -49,7 +84,7 @@ def empty_region(grid: CellGrid, blocked: np.ndarray, probe_radius_m: float) -> 
     free = ~blocked & (r <= r_lim)
     reach = components_touching(free, r < grid.r_in_m)
     breakthrough = bool((reach & (r > r_lim - grid.h_m)).any())
-    empty = ndimage.binary_dilation(reach, structure=disk_footprint(probe_radius_m / grid.h_m))
+    empty = dilate(reach, disk_footprint(probe_radius_m / grid.h_m))
     empty |= r < grid.r_in_m
     return empty, breakthrough
 
@@ -61,12 +96,12 @@ def boundary_radii(grid: CellGrid, region: np.ndarray) -> tuple[float, float]:
     outside (4-neighbours), i.e. the radius of the largest centred disc inside the region.
     """
     r = grid.radius()
-    filled = ndimage.binary_fill_holes(region, structure=_FOUR)
+    filled = fill_holes(region)
     inside = filled & (r <= grid.r_out_m)
     if not inside.any():
         return float("nan"), float("nan")
     r_max = min(float(r[inside].max()), grid.r_out_m)
-    outside_edge = ndimage.binary_dilation(filled, structure=_FOUR) & ~filled
+    outside_edge = dilate(filled, _FOUR) & ~filled
     r_min = float(r[outside_edge].min()) if outside_edge.any() else grid.r_out_m
     return max(r_min, 0.0), r_max
 
@@ -97,7 +132,7 @@ def decompaction_pockets(grid: CellGrid, rho_bar: np.ndarray, rho_bar0: np.ndarr
     low = (np.nan_to_num(rho_bar, nan=1.0) < fraction_threshold) & (r >= grid.r_in_m) & (r <= grid.r_out_m)
     if rho_bar0 is not None:
         low &= np.nan_to_num(rho_bar0, nan=0.0) >= fraction_threshold
-    low &= ~ndimage.binary_dilation(central, structure=_FOUR)
+    low &= ~dilate(central, _FOUR)
     lab, nlab = ndimage.label(low, structure=_FOUR)
     if nlab == 0:
         return low
@@ -140,7 +175,7 @@ def front_outline(grid: CellGrid, front: np.ndarray) -> list[np.ndarray]:
 
     if not front.any():
         return []
-    filled = ndimage.binary_fill_holes(front | (grid.radius() < grid.r_in_m), structure=_FOUR)
+    filled = fill_holes(front | (grid.radius() < grid.r_in_m))
     gen = contourpy.contour_generator(grid.xc, grid.yc, filled.astype(np.float64), line_type="Separate")
     lines = [np.asarray(l) for l in gen.lines(0.5)]
     lines.sort(key=lambda l: -len(l))
