@@ -34,7 +34,7 @@ sys.path.insert(0, str(REPO))
 
 from coupling.config import dump_toml, read_toml  # noqa: E402
 
-BASE_CASE = REPO / "cases" / "paper_2p34kPa"
+BASE_CASE = REPO / "bench" / "validation_base"   # the shipped paper case of the first three sessions
 DOC = REPO / "docs" / "validation.md"
 FIG_DIR = REPO / "docs" / "validation"
 
