@@ -7,9 +7,10 @@ The paper's stress-free preparation (geometric rule shrunk to a 2D fraction of 0
 filling stress) with the new exchange defaults; gamma is the one free parameter. A gamma
 *passes* when the layer does what the paper's simulation does at both pressures:
 
-- at ``--low-pa`` (2 kPa): the cavity stops within 0.15 s (regime 2, t_stable found, or the
-  run settled by itself) with no grain pushed out of the rim and at most 1 % of the grains
-  moving (faster than 1 mm/s) at the end;
+- at ``--low-pa`` (2 kPa): the cavity stops growing by 0.13 s (the paper's "about 60 ms",
+  the issue's 0.1 s, and the paper's own 30 % on times: 0.13 s; the measures' growth test,
+  confirmed over the rest of the 0.15 s run), in regime 2, with no grain pushed out of the
+  rim and at most 1 % of the grains moving (faster than 1 mm/s) at the end;
 - at ``--high-pa`` (3 kPa): a finger breaks through (regime 4) within 0.35 s (paper ~0.3 s).
 
 Too weak a friction fails the low pressure (the layer creeps or slides out: raise gamma), or
@@ -167,9 +168,27 @@ def moving_fraction(runs_dir: Path, name: str) -> float:
     return float(ts["n_moving"][-1] / max(1.0, ts["n_grains"][-1]))
 
 
-def verdict_low(s: dict, moving: float) -> str:
-    """'ok' (the cavity stopped, no grain out, the layer at rest), else 'weak'."""
-    stopped = s.get("end_reason") == "settled" or s.get("t_stable_s") is not None
+STOP_BY_S = 0.13 + 1e-6    # the low-pressure cavity must have stopped growing by then
+CONFIRM_S = 0.02 - 1e-6     # ... and stay so for at least this long (the rest of the run)
+# (the 1e-6 s: snapshot times are sums of time steps, 0.15 - 0.13 comes out 0.019999...)
+
+
+def stop_time(runs_dir: Path, name: str) -> float:
+    """When the cavity stopped growing (coupling.measure.series.growth_stop_time with a
+    confirmation window of CONFIRM_S instead of the measures' default), NaN if it did not."""
+    from dataclasses import replace
+
+    from coupling.io import read_timeseries
+    from coupling.measure import MeasureParams
+    from coupling.measure.series import growth_stop_time
+    ts = read_timeseries(runs_dir / name / "timeseries.csv")
+    params = replace(MeasureParams(), stable_window_s=CONFIRM_S)
+    return float(growth_stop_time(ts["t_s"], ts["r_i_m"], ts["A_i_m2"], params))
+
+
+def verdict_low(s: dict, moving: float, t_stop: float) -> str:
+    """'ok' (the cavity stopped by STOP_BY_S, no grain out, the layer at rest), else 'weak'."""
+    stopped = t_stop <= STOP_BY_S          # False for NaN
     ok = stopped and s.get("regime") == 2 and s.get("n_grains_removed", 1) == 0 and moving <= MOVING_MAX
     return "ok" if ok else "weak"
 
@@ -209,12 +228,13 @@ def main(argv=None) -> int:
             s_lo, s_hi = lo_f.result(), hi_f.result()
         moving = moving_fraction(runs_dir, run_name(gamma, args.low_pa, args.seed))
         moving_hi = moving_fraction(runs_dir, run_name(gamma, args.high_pa, args.seed))
-        v = (verdict_low(s_lo, moving), verdict_high(s_hi, moving_hi))
+        t_stop = stop_time(runs_dir, run_name(gamma, args.low_pa, args.seed))
+        v = (verdict_low(s_lo, moving, t_stop), verdict_high(s_hi, moving_hi))
         record["tried"][f"{gamma:.4f}"] = {
             "low": {"p_pa": args.low_pa, "verdict": v[0], "regime": s_lo.get("regime"),
                     "end_reason": s_lo.get("end_reason"), "r_i_m": s_lo.get("r_i_m"),
                     "t_stable_s": s_lo.get("t_stable_s"), "removed": s_lo.get("n_grains_removed"),
-                    "moving_fraction_end": moving},
+                    "moving_fraction_end": moving, "t_stop_s": None if t_stop != t_stop else t_stop},
             "high": {"p_pa": args.high_pa, "verdict": v[1], "regime": s_hi.get("regime"),
                      "end_reason": s_hi.get("end_reason"), "r_i_m": s_hi.get("r_i_m"),
                      "t_breakthrough_s": s_hi.get("t_breakthrough_s"), "removed": s_hi.get("n_grains_removed"),
