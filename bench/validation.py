@@ -135,7 +135,7 @@ RUNS = [
     *[Run(f"SF_P1_{p}", f"P1 bracket, stress-free, gamma 0.9375: {p} Pa", float(p), PAPER_PREP,
           {"output.snapshot_every_s": 0.005, "output.vtk": False, "output.figures": False,
            "numerics.overlap_pressure": False, **NO_FILL, "friction.gamma": 0.9375, "injection.duration_s": 0.03,
-           **NEW_EXCHANGE, "injection.stop_when_settled": False}) for p in (150, 200)],
+           **NEW_EXCHANGE, "injection.stop_when_settled": False}) for p in (150, 200, 250, 300)],
     # does the porosity smoothing keep the 3 kPa cavity round? (stopped at 60 ms: the same as C100_3k)
     Run("C100_3k_nosmooth", "C100_3k without the porosity smoothing (smoothing_passes 0)", 3000, PAPER_PREP,
         {**LONG, **NO_FILL, "friction.gamma": 1.0, "injection.duration_s": 0.15, **NEW_EXCHANGE,
