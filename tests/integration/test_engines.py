@@ -88,3 +88,44 @@ def test_lammps_grain_mass_is_the_column_mass(tmp_path, engine):
     with open_scene(tmp_path, [0.0, 2e-3, 4e-3], [0.0, 0.0, 0.0], r, engine=engine) as lmp:
         m = by_id(lmp, lmp.rmass)
     np.testing.assert_allclose(m, np.pi * r ** 2 * DENSITY_2D, rtol=1e-14)
+
+
+def test_the_rain_script_gives_the_same_pile_on_both_engines(tmp_path):
+    """lammps_inputs/prepare_rain.in against liggghts_inputs/prepare_rain.in on one cloud of
+    200 grains: both settle, and the piles agree in height, fraction and contacts. (Not bit for
+    bit: LIGGGHTS's limitForce and LAMMPS's limit_damping, which keep a damped contact from
+    pulling, are not the same law; with both off the two rains agree to the printed digits.)"""
+    from coupling.engine import engine_class
+    from coupling.engine.datafile import write_data
+    from coupling.prepare import kernels
+    from coupling.prepare.rain import read_dump
+    from coupling.prepare.runner import result_line
+    rng = np.random.default_rng(5)
+    d = kernels.draw_diameters(200, 0.66e-3, 1.33e-3, rng)
+    width = 0.015
+    x, y = kernels.rain_cloud(d, width, clearance_m=2e-5, rng=rng)
+    top = float((y + 0.5 * d).max()) + 1.33e-3
+    write_data(tmp_path / "cloud.data", x, y, 0.5 * d, DENSITY_2D, box_m=(0.0, width, 0.0, top),
+               z_half_m=0.7e-3, atom_types=1, title="rain cloud")
+    piles = {}
+    for name in ("liggghts", "lammps"):
+        script = engine_class(name).input_script("prepare_rain.in")
+        proc = subprocess.run([sys.executable, "-m", "coupling.cli", name, str(script), "-var", "data_in", "cloud.data",
+                               "-var", "dump_out", f"pile_{name}.dump", "-var", "min_steps", "20000",
+                               "-var", "max_steps", "80000", "-var", "density_kg_m2", repr(DENSITY_2D),
+                               "-screen", "none", "-log", f"log.{name}"],
+                              cwd=tmp_path, capture_output=True, text=True, errors="replace", timeout=600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert result_line(tmp_path / f"log.{name}", "RAIN_RESULT")["settled"] == "1", name
+        dump = read_dump(tmp_path / f"pile_{name}.dump")
+        ov, dsm = kernels.overlaps(dump["x"], dump["y"], dump["radius"], period_x_m=width)
+        low = dump["y"] < 8e-3
+        piles[name] = {"n": dump["x"].size, "mean_y": dump["y"].mean(), "max_ov": (ov / dsm).max(),
+                       "contacts": 2 * ov.size / dump["x"].size,
+                       "fraction": np.pi * np.sum(dump["radius"][low] ** 2) / (width * 8e-3)}
+    a, b = piles["liggghts"], piles["lammps"]
+    # measured: mean y 6.49 / 6.48 mm, fraction 0.832 / 0.834, contacts 3.57 / 3.64 per grain
+    assert a["n"] == b["n"] == 200
+    assert abs(a["mean_y"] - b["mean_y"]) < 0.02 * a["mean_y"], (a, b)
+    assert abs(a["fraction"] - b["fraction"]) < 0.01 and 0.80 < a["fraction"] < 0.87, (a, b)
+    assert abs(a["contacts"] - b["contacts"]) < 0.3 and max(a["max_ov"], b["max_ov"]) < 0.04, (a, b)
