@@ -131,6 +131,11 @@ RUNS = [
         {**LONG, **NO_FILL, "friction.gamma": 1.0, "injection.duration_s": 0.12, **NEW_EXCHANGE}),
     Run("C100_3k_long", "C100_3k continued from its 0.1 s checkpoint to 0.35 s (settled at 0.25 s)", 3000,
         PAPER_PREP, {"injection.duration_s": 0.35}, branch="C100_3k"),
+    # the calibrated reading (the shipped paper cases) on a second packing seed
+    *[Run(f"G0938_s2_{p}", f"stress-free, gamma 0.9375 (calibrated), packing seed 2, {p / 1e3:g} kPa", float(p),
+          {**PAPER_PREP, "seed": 2},
+          {**LONG, **NO_FILL, "friction.gamma": 0.9375, "injection.duration_s": d, **NEW_EXCHANGE})
+      for p, d in ((2000, 0.15), (3000, 0.3))],
     # P1 of the stress-free reading at the calibrated gamma (bench/calibrate_gamma.py)
     *[Run(f"SF_P1_{p}", f"P1 bracket, stress-free, gamma 0.9375: {p} Pa", float(p), PAPER_PREP,
           {"output.snapshot_every_s": 0.005, "output.vtk": False, "output.figures": False,
