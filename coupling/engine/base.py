@@ -75,7 +75,8 @@ def declare(lib, signatures) -> None:
 class DemEngine:
     """One engine instance, with the project's fixes registered. Subclasses set ``NAME``,
     ``_lib``, ``_plugin``, ``_h``, ``comm`` and ``log_path`` in their constructor and
-    implement ``_close``, ``fix_peratom``, ``external_forces`` and ``input_script``."""
+    implement ``_close``, ``fix_peratom``, ``external_forces``, ``input_script`` and
+    ``check_installed``."""
 
     NAME = "engine"      # the case's [engine] name
     LABEL = "engine"     # how messages spell it
