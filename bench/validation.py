@@ -503,14 +503,16 @@ def calibration_section(runs_dir: Path) -> list[str]:
         return []
     rec = json.loads(f.read_text())
     out = ["Automated search (`.venv/bin/python bench/calibrate_gamma.py --runs-dir RUNS --lo 0.75 --hi 1.0 "
-           "--steps 3`): the stress-free preparation, gamma bisected until the layer settles at 2 kPa "
-           "(within 0.15 s, no grain out, at most 1 % moving) and a finger breaks through at 3 kPa "
-           "(within 0.35 s).", "",
-           "| gamma | 2 kPa | regime | r_i [mm] | moving at end | removed | 3 kPa | regime | r_i [mm] | "
-           "moving at end | removed | ended |", "|" + " --- |" * 12]
+           "--steps 3`): the stress-free preparation, gamma bisected until the 2 kPa cavity stops "
+           "growing by 0.13 s (no grain out, at most 1 % of the grains moving at 0.15 s) and a finger "
+           "breaks through at 3 kPa (within 0.35 s; a runaway, more than 1 % of the grains out without a "
+           "breakthrough, is stopped early and counts as too weak).", "",
+           "| gamma | 2 kPa | regime | stopped growing [s] | r_i [mm] | moving at end | removed | 3 kPa | regime | "
+           "r_i [mm] | moving at end | removed | ended |", "|" + " --- |" * 13]
     for g, t in sorted(rec.get("tried", {}).items(), key=lambda kv: float(kv[0])):
         lo, hi = t["low"], t["high"]
-        out.append(f"| {g} | {lo['verdict']} | {lo['regime']} | {_fmt(1e3 * (lo['r_i_m'] or float('nan')))} | "
+        out.append(f"| {g} | {lo['verdict']} | {lo['regime']} | {_fmt(lo.get('t_stop_s'), '{:.2f}')} | "
+                   f"{_fmt(1e3 * (lo['r_i_m'] or float('nan')))} | "
                    f"{100 * lo.get('moving_fraction_end', float('nan')):.2f} % | {lo['removed']} | {hi['verdict']} | "
                    f"{hi['regime']} | {_fmt(1e3 * (hi['r_i_m'] or float('nan')))} | "
                    f"{100 * hi.get('moving_fraction_end', float('nan')):.1f} % | {hi['removed']} | {hi['end_reason']} |")
