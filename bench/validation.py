@@ -136,6 +136,12 @@ RUNS = [
           {**PAPER_PREP, "seed": 2},
           {**LONG, **NO_FILL, "friction.gamma": 0.9375, "injection.duration_s": d, **NEW_EXCHANGE})
       for p, d in ((2000, 0.15), (3000, 0.3))],
+    # single-mechanism checks at the calibrated gamma: the Janssen stress off, a higher pressure
+    Run("G0938_3k_lambda0", "stress-free, gamma 0.9375, lambda 0 (weight-only friction), 3 kPa", 3000, PAPER_PREP,
+        {**LONG, **NO_FILL, "friction.gamma": 0.9375, "friction.janssen_lambda": 0.0, "injection.duration_s": 0.12,
+         **NEW_EXCHANGE}),
+    Run("G0938_3p5k", "stress-free, gamma 0.9375, 3.5 kPa", 3500, PAPER_PREP,
+        {**LONG, **NO_FILL, "friction.gamma": 0.9375, "injection.duration_s": 0.12, **NEW_EXCHANGE}),
     # P1 of the stress-free reading at the calibrated gamma (bench/calibrate_gamma.py)
     *[Run(f"SF_P1_{p}", f"P1 bracket, stress-free, gamma 0.9375: {p} Pa", float(p), PAPER_PREP,
           {"output.snapshot_every_s": 0.005, "output.vtk": False, "output.figures": False,
