@@ -38,7 +38,8 @@ PLUGIN_LIBRARY = Path("build") / "libheleshaw_fixes.so"   # relative to the plug
 #: Debian package of its headers, its input-script folder and how messages name it
 PLUGIN_LIBRARIES = {"liggghts": PLUGIN_LIBRARY, "lammps": Path("build") / "libheleshaw_lammps_fixes.so"}
 PLUGIN_SOURCES = {"liggghts": ("*.cpp", "*.h"),
-                  "lammps": ("lammps/*.cpp", "lammps/*.h", "lammps/compat/*/*.h", "plate_friction_law.h")}
+                  "lammps": ("lammps/*.cpp", "lammps/*.h", "lammps/compat/*/*.h", "plate_friction_law.h",
+                             "screen_filter.h")}
 PLUGIN_ENV = {"liggghts": ENV_PLUGIN, "lammps": "HELESHAW_LAMMPS_PLUGIN_LIBRARY"}
 DEV_PACKAGES = {"liggghts": "libliggghts-dev", "lammps": "liblammps-dev"}
 INPUT_FOLDERS = {"liggghts": "liggghts_inputs", "lammps": "lammps_inputs"}

@@ -32,11 +32,11 @@ LDLIBS_LAMMPS = $(if $(LAMMPS_LIB),-L$(LAMMPS_LIB)) -llammps
 LAW = plate_friction_law.h
 
 SRC = fix_plate_friction.cpp heleshaw_plugin.cpp
-HDR = fix_plate_friction.h $(LAW)
+HDR = fix_plate_friction.h screen_filter.h $(LAW)
 OUT = build/libheleshaw_fixes.so
 
 SRC_LAMMPS = lammps/fix_plate_friction.cpp lammps/heleshaw_lammps_plugin.cpp
-HDR_LAMMPS = lammps/fix_plate_friction.h lammps/compat/fmt/format.h $(LAW)
+HDR_LAMMPS = lammps/fix_plate_friction.h lammps/compat/fmt/format.h screen_filter.h $(LAW)
 OUT_LAMMPS = build/libheleshaw_lammps_fixes.so
 
 all: $(OUT) $(OUT_LAMMPS)

@@ -57,6 +57,7 @@ static const int ROLLING_OFF = 0;
 #include "granular_pair_style.h"
 #include "granular_wall.h"
 #include "fix_plate_friction.h"
+#include "screen_filter.h"
 
 using namespace LAMMPS_NS;
 
@@ -156,32 +157,6 @@ Fix *create_fix(LAMMPS *lmp, int narg, char **arg) { return new T(lmp, narg, arg
 // off, so the message would be lost. Instead of no screen we give LIGGGHTS an
 // unbuffered stream (glibc fopencookie) that forwards its ERROR lines to
 // stderr at once and drops the rest, which stays in the log file.
-struct ErrorFilter {
-  std::string line;
-};
-
-ssize_t filter_write(void *cookie, const char *buf, size_t size)
-{
-  ErrorFilter *state = static_cast<ErrorFilter *>(cookie);
-  for (size_t k = 0; k < size; k++) {
-    state->line.push_back(buf[k]);
-    if (buf[k] == '\n') {
-      if (state->line.compare(0, 5, "ERROR") == 0) {
-        std::string out = "LIGGGHTS " + state->line;
-        ssize_t ignored = write(2, out.data(), out.size());
-        (void) ignored;
-      }
-      state->line.clear();
-    }
-  }
-  return (ssize_t) size;
-}
-
-int filter_close(void *cookie)
-{
-  delete static_cast<ErrorFilter *>(cookie);
-  return 0;
-}
 
 std::map<void *, FILE *> g_filters;
 
@@ -254,14 +229,8 @@ int heleshaw_screen_errors_only(void *handle)
 {
   LAMMPS *lmp = static_cast<LAMMPS *>(handle);
   if (lmp->screen) return 0;              // a real screen already shows errors
-  cookie_io_functions_t io;
-  io.read = NULL;
-  io.write = filter_write;
-  io.seek = NULL;
-  io.close = filter_close;
-  FILE *fp = fopencookie(new ErrorFilter, "w", io);
+  FILE *fp = heleshaw::error_filter_stream("LIGGGHTS ");   // screen_filter.h
   if (!fp) return -1;
-  setvbuf(fp, NULL, _IONBF, 0);
   lmp->screen = fp;
   g_filters[handle] = fp;
   if (lmp->logfile) setvbuf(lmp->logfile, NULL, _IOLBF, 0);

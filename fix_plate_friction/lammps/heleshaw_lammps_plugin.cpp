@@ -32,6 +32,7 @@
 
 #include "fix.h"
 #include "fix_plate_friction.h"
+#include "screen_filter.h"
 #include "lammps.h"
 #include "modify.h"
 
@@ -58,32 +59,6 @@ Modify::FixCreatorMap *fix_map_of(void *handle)
 }
 
 // --- LAMMPS errors when its screen output is off ---------------------------
-struct ErrorFilter {
-  std::string line;
-};
-
-ssize_t filter_write(void *cookie, const char *buf, size_t size)
-{
-  ErrorFilter *state = static_cast<ErrorFilter *>(cookie);
-  for (size_t k = 0; k < size; k++) {
-    state->line.push_back(buf[k]);
-    if (buf[k] == '\n') {
-      if (state->line.compare(0, 5, "ERROR") == 0) {
-        std::string out = "LAMMPS " + state->line;
-        ssize_t ignored = write(2, out.data(), out.size());
-        (void) ignored;
-      }
-      state->line.clear();
-    }
-  }
-  return (ssize_t) size;
-}
-
-int filter_close(void *cookie)
-{
-  delete static_cast<ErrorFilter *>(cookie);
-  return 0;
-}
 
 std::map<void *, FILE *> g_filters;
 
@@ -153,14 +128,8 @@ int heleshaw_lammps_screen_errors_only(void *handle)
   LAMMPS *lmp = static_cast<LAMMPS *>(handle);
   if (!lmp) return -1;
   if (lmp->screen) return 0;
-  cookie_io_functions_t io;
-  io.read = nullptr;
-  io.write = filter_write;
-  io.seek = nullptr;
-  io.close = filter_close;
-  FILE *fp = fopencookie(new ErrorFilter, "w", io);
+  FILE *fp = heleshaw::error_filter_stream("LAMMPS ");   // screen_filter.h
   if (!fp) return -1;
-  setvbuf(fp, nullptr, _IONBF, 0);
   lmp->screen = fp;
   g_filters[handle] = fp;
   if (lmp->logfile) setvbuf(lmp->logfile, nullptr, _IOLBF, 0);
