@@ -34,7 +34,7 @@ sys.path.insert(0, str(HERE))
 def child(engine: str, side: int, steps: int, repeats: int) -> None:
     from mpi4py import MPI
 
-    from bench_plate_friction import build
+    from bench_plate_friction import build, set_radial_pull
     from dem import open_scene
     comm = MPI.COMM_WORLD
     x, y, r = build(side)
@@ -49,11 +49,7 @@ def child(engine: str, side: int, steps: int, repeats: int) -> None:
         n = lmp.natoms
 
         def set_drag():
-            f = lmp.external_forces("drag")
-            ids = lmp.id - 1
-            f[:, :] = 0.0
-            f[:, 0] = -1e-4 * x[ids]
-            f[:, 1] = -1e-4 * y[ids]
+            set_radial_pull(lmp, x, y)
 
         set_drag()
         lmp.command("thermo_style custom step atoms")

@@ -44,6 +44,16 @@ def build(side: int, seed: int = 7):
     return x, y, r
 
 
+def set_radial_pull(lmp, x, y, k_n_per_m: float = 1e-4) -> None:
+    """The drag of the benchmark: a pull toward the centre, -k (x0, y0) per grain [N], with
+    (x0, y0) the grain's starting position (by atom ID), into fix external 'drag'."""
+    f = lmp.external_forces("drag")
+    ids = lmp.id - 1
+    f[:, :] = 0.0
+    f[:, 0] = -k_n_per_m * x[ids]
+    f[:, 1] = -k_n_per_m * y[ids]
+
+
 def time_run(lmp, steps: int) -> tuple[float, float]:
     """Wall time and CPU time of this thread (LIGGGHTS runs in it): on a shared machine
     the CPU time is the steadier of the two."""
@@ -77,11 +87,7 @@ def main() -> None:
         n = lmp.natoms
 
         def set_drag():
-            f = lmp.external_forces("drag")
-            ids = lmp.id - 1
-            f[:, :] = 0.0
-            f[:, 0] = -1e-4 * x[ids]
-            f[:, 1] = -1e-4 * y[ids]
+            set_radial_pull(lmp, x, y)
 
         set_drag()
         lmp.command("thermo_style custom step atoms")  # the layer script prints f_fric

@@ -64,6 +64,35 @@ def mpi_comm_ctype():
     return ctypes.c_void_p if MPI._sizeof(MPI.Comm) == ctypes.sizeof(ctypes.c_void_p) else ctypes.c_int
 
 
+def find_shared_library(env_var: str, candidates: Sequence[str], hint: str, soname: str | None = None) -> str:
+    """Path of an engine's shared library: ``$env_var`` if set (it must exist), else the first
+    of ``candidates`` that exists, else what ``ctypes.util.find_library(soname)`` finds;
+    EngineNotFound with the install ``hint`` otherwise."""
+    env = os.environ.get(env_var)
+    if env:
+        if not Path(env).is_file():
+            raise EngineNotFound(f"{env_var}={env} does not exist. {hint}")
+        return env
+    for cand in candidates:
+        if Path(cand).is_file():
+            return cand
+    if soname:
+        import ctypes.util
+        name = ctypes.util.find_library(soname)
+        if name:
+            return name
+    raise EngineNotFound(hint)
+
+
+def open_global(path: str | os.PathLike, hint: str = "", what: str = ""):
+    """``ctypes.CDLL(path, RTLD_GLOBAL)`` (so that a plugin loaded after it resolves against
+    the same copy); EngineNotFound naming ``what`` and the path, with the ``hint``, if it fails."""
+    try:
+        return ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
+    except OSError as exc:
+        raise EngineNotFound(f"cannot load {what}{path}: {exc}" + (f". {hint}" if hint else "")) from None
+
+
 def declare(lib, signatures) -> None:
     """Set restype/argtypes of each C function: {name: (restype, [argtypes])}."""
     for name, (res, args) in signatures.items():

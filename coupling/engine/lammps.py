@@ -27,7 +27,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from coupling import resources
-from coupling.engine.base import DemEngine, EngineNotFound, c_double_pp, claim_process, declare, mpi_comm_ctype
+from coupling.engine.base import (DemEngine, EngineNotFound, c_double_pp, claim_process, declare,
+                                  find_shared_library, mpi_comm_ctype, open_global)
 
 __all__ = ["Lammps", "find_library", "load_library", "load_plugin"]
 
@@ -48,16 +49,9 @@ _lib_cache: dict[str, Any] = {}
 
 def find_library() -> str:
     """Path of liblammps; EngineNotFound with the install hint if absent."""
-    env = os.environ.get(ENV_LIBRARY)
-    if env:
-        if not Path(env).is_file():
-            raise EngineNotFound(f"{ENV_LIBRARY}={env} does not exist. {INSTALL_HINT}")
-        return env
-    for cand in ("/usr/lib/x86_64-linux-gnu/liblammps.so.0", "/usr/lib/x86_64-linux-gnu/liblammps.so",
-                 "/usr/lib/liblammps.so.0", "/usr/lib/liblammps.so"):
-        if Path(cand).is_file():
-            return cand
-    raise EngineNotFound(INSTALL_HINT)
+    return find_shared_library(ENV_LIBRARY, ("/usr/lib/x86_64-linux-gnu/liblammps.so.0",
+                                             "/usr/lib/x86_64-linux-gnu/liblammps.so",
+                                             "/usr/lib/liblammps.so.0", "/usr/lib/liblammps.so"), INSTALL_HINT)
 
 
 def load_library():
@@ -67,10 +61,7 @@ def load_library():
     from mpi4py import MPI  # noqa: F401  (MPI initialised by mpi4py first, as for LIGGGHTS)
     path = find_library()
     claim_process("lammps")
-    try:
-        lib = ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
-    except OSError as exc:
-        raise EngineNotFound(f"cannot load {path}: {exc}. {INSTALL_HINT}") from None
+    lib = open_global(path, INSTALL_HINT)
     comm_t = mpi_comm_ctype()
     sig = {
         "lammps_open": (ctypes.c_void_p, [ctypes.c_int, ctypes.POINTER(ctypes.c_char_p), comm_t,
@@ -109,10 +100,7 @@ def load_plugin():
         return _lib_cache["plugin"]
     load_library()
     path = plugin_path()
-    try:
-        lib = ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
-    except OSError as exc:
-        raise EngineNotFound(f"cannot load fix plugin {path}: {exc}") from None
+    lib = open_global(path, what="fix plugin ")
     sig = {
         "heleshaw_lammps_register_fixes": (ctypes.c_int, [ctypes.c_void_p]),
         "heleshaw_lammps_has_fix_style": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_char_p]),

@@ -31,7 +31,6 @@ also from ``Error::one``, which aborts MPI without writing the log.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 from pathlib import Path
 from typing import Any, Sequence
@@ -39,8 +38,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from coupling import resources
-from coupling.engine.base import (DemEngine, EngineNotFound, c_double_p, c_int64_p, c_int_p,
-                                  claim_process, declare, mpi_comm_ctype)
+from coupling.engine.base import (DemEngine, EngineNotFound, c_double_p, c_int_p, claim_process, declare,
+                                  find_shared_library, mpi_comm_ctype, open_global)
 
 #: Environment variable with the full path of libliggghts.so (overrides the search).
 ENV_LIBRARY = "HELESHAW_LIGGGHTS_LIBRARY"
@@ -63,18 +62,8 @@ _lib_cache: dict[str, Any] = {}
 
 def find_library() -> str:
     """Path (or soname) of libliggghts; EngineNotFound with the install hint if absent."""
-    env = os.environ.get(ENV_LIBRARY)
-    if env:
-        if not Path(env).is_file():
-            raise EngineNotFound(f"{ENV_LIBRARY}={env} does not exist. {INSTALL_HINT}")
-        return env
-    for cand in ("/usr/lib/x86_64-linux-gnu/libliggghts.so", "/usr/lib/libliggghts.so"):
-        if Path(cand).is_file():
-            return cand
-    name = ctypes.util.find_library("liggghts")
-    if name:
-        return name
-    raise EngineNotFound(INSTALL_HINT)
+    return find_shared_library(ENV_LIBRARY, ("/usr/lib/x86_64-linux-gnu/libliggghts.so", "/usr/lib/libliggghts.so"),
+                               INSTALL_HINT, soname="liggghts")
 
 
 def load_library():
@@ -86,10 +75,7 @@ def load_library():
     from mpi4py import MPI  # noqa: F401
     path = find_library()
     claim_process("liggghts")
-    try:
-        lib = ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
-    except OSError as exc:
-        raise EngineNotFound(f"cannot load {path}: {exc}. {INSTALL_HINT}") from None
+    lib = open_global(path, INSTALL_HINT)
     comm_t = mpi_comm_ctype()
     sig = {
         "lammps_open": (None, [ctypes.c_int, ctypes.POINTER(ctypes.c_char_p), comm_t,
@@ -136,10 +122,7 @@ def load_plugin(comm=None):
         return _lib_cache["plugin"]
     load_library()
     path = plugin_path()
-    try:
-        lib = ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
-    except OSError as exc:
-        raise EngineNotFound(f"cannot load fix plugin {path}: {exc}") from None
+    lib = open_global(path, what="fix plugin ")
     sig = {
         "heleshaw_register_fixes": (ctypes.c_int, [ctypes.c_void_p]),
         "heleshaw_has_fix_style": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_char_p]),
