@@ -5,7 +5,7 @@
 
 ``run`` runs every registered run that has not completed in ``--runs-dir`` (default
 ``bench/validation_runs``, not in git): a killed campaign started again redoes only the
-unfinished runs. Each run is the same ``heleshaw run`` a user types (printed before it
+unfinished runs, each from its last checkpoint when it has one (``heleshaw run --resume``). Each run is the same ``heleshaw run`` a user types (printed before it
 starts); runs that change the packing get a case folder of their own under
 ``RUNS_DIR/cases`` so that their packings do not overwrite each other. ``--jobs`` runs at
 a time (each serial; the machine has two cores).
@@ -142,6 +142,24 @@ RUNS = [
          **NEW_EXCHANGE}),
     Run("G0938_3p5k", "stress-free, gamma 0.9375, 3.5 kPa", 3500, PAPER_PREP,
         {**LONG, **NO_FILL, "friction.gamma": 0.9375, "injection.duration_s": 0.12, **NEW_EXCHANGE}),
+    # convergence of the calibrated reading at full scale (issues 11 and 14): contact stiffness
+    # kn x 5, / 2, / 4 (dt scaled by 1/sqrt(kn), the coupling interval kept at 0.4 ms) and the
+    # grid cell halved; 2 kPa to 0.15 s, 3 kPa to 0.3 s (both end themselves when settled)
+    *[Run(f"G0938_{tag}_{p}", f"calibrated reading (gamma 0.9375), {what}, {p / 1e3:g} kPa", float(p), PAPER_PREP,
+          {**LONG, **NO_FILL, "friction.gamma": 0.9375, "injection.duration_s": d, **NEW_EXCHANGE, **extra})
+      for tag, what, extra in (
+          ("kn2", "kn / 2 (500 N/m, dt x sqrt 2)",
+           {"numerics.kn_N_per_m": 500.0, "numerics.dt_s": 5.65685e-06, "numerics.steps_per_coupling": 71}),
+          ("kn4", "kn / 4 (250 N/m, dt x 2)",
+           {"numerics.kn_N_per_m": 250.0, "numerics.dt_s": 8e-06, "numerics.steps_per_coupling": 50}),
+          ("kn5", "kn x 5 (5000 N/m, dt / sqrt 5)",
+           {"numerics.kn_N_per_m": 5000.0, "numerics.dt_s": 1.78885e-06, "numerics.steps_per_coupling": 224}),
+          ("h05", "grid cell 0.5 mm", {"numerics.cell_size_m": 0.0005}))
+      for p, d in ((2000, 0.15), (3000, 0.3))],
+    # Fig. 13: r_i(t) at 1.78 and 2.2 kPa (the experiment's final r_i 1.7 and 4.9 cm by ~0.44 s)
+    *[Run(f"G0938_fig13_{p}", f"calibrated reading (gamma 0.9375), Fig. 13, {p / 1e3:g} kPa", float(p), PAPER_PREP,
+          {**LONG, **NO_FILL, "friction.gamma": 0.9375, "injection.duration_s": 0.45, **NEW_EXCHANGE})
+      for p in (1780, 2200)],
     # P1 of the stress-free reading at the calibrated gamma (bench/calibrate_gamma.py)
     *[Run(f"SF_P1_{p}", f"P1 bracket, stress-free, gamma 0.9375: {p} Pa", float(p), PAPER_PREP,
           {"output.snapshot_every_s": 0.005, "output.vtk": False, "output.figures": False,
@@ -250,15 +268,21 @@ def do_runs(runs_dir: Path, only: list[str] | None, jobs: int) -> None:
     import os
     import shutil
     todo = [r for r in RUNS if (not only or r.id in only) and not completed(runs_dir, r)]
+    if only:                                  # in the order asked for
+        todo.sort(key=lambda r: only.index(r.id))
     env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
 
     def one(r: Run) -> tuple[str, int]:
         d = run_dir(runs_dir, r)
-        if d.exists():
-            shutil.rmtree(d)             # an unfinished run: start it again
-        cmd = command(runs_dir, r)
+        if (d / "checkpoint.npz").is_file():
+            # an unfinished run with a checkpoint (a killed session): go on from it
+            cmd = [str(REPO / ".venv" / "bin" / "heleshaw"), "run", "--resume", str(d)]
+        else:
+            if d.exists():
+                shutil.rmtree(d)         # an unfinished run without a checkpoint: start it again
+            cmd = command(runs_dir, r)
         print("$ " + " ".join(cmd), flush=True)
-        with open(runs_dir / f"{r.id}.log", "w") as log:
+        with open(runs_dir / f"{r.id}.log", "a") as log:
             rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
         print(f"{r.id}: exit {rc}", flush=True)
         return r.id, rc
