@@ -9,16 +9,23 @@ Runs the same packing, steps and drag in one process, side by side:
   stress own every N        keyword ``stress own``: the fix accumulates the contact virial
                             itself in a pass over the pair style's neighbour list
 
-the modes interleaved several times (best of each taken: the machine is shared), and
-prints steps per second and the ratio to plain LIGGGHTS. The fix's keyword ``every N``
-refreshes the per-atom stress every N steps. Measured (40 000 grains, 1000 steps, every 1,
-CPU time): plain 1.000 : default 1.438 : stress own 1.538. The packing is a square lattice of
-polydisperse discs (diameters 1.00-1.04 mm at 1 mm spacing, so every grain has its 4
-neighbours in contact), gently pulled toward the centre.
+the modes interleaved several times (best of each taken: the machine is shared), each run
+from the same saved state (positions, velocities, spins by atom ID), and prints steps per
+second and the ratio to plain LIGGGHTS. With the default gamma = 0 the fix does all its work
+(stress, bound, stick/slide test) but exerts no force, so every mode takes plain LIGGGHTS's
+steps with its contacts: the ratio is the cost of the fix alone (with gamma > 0 the held
+grains keep more contacts than the plain run's, and the ratio mixes that in). The fix's
+keyword ``every N`` refreshes the per-atom stress every N steps; ``--no-refresh`` times the
+friction loop without any stress. Measured (40 000 grains, 1000 steps, every 1, CPU time,
+fifth session): plain 1.00 : default 1.23 : stress own 1.39 : friction loop alone 1.10;
+the default was 1.33 before it read the pair style's per-atom virial directly. The packing
+is a square lattice of polydisperse discs (diameters 1.00-1.04 mm at 1 mm spacing, so every
+grain has its 4 neighbours in contact), gently pulled toward the centre.
 
     .venv/bin/python bench/bench_plate_friction.py [--side 200] [--steps 1000] [--repeats 3]
-                                                   [--every 1 4] [--no-own]
-Target (issue 2): the fix (default, every 1) costs at most 30% extra.
+                                                   [--every 1 4] [--stress default own]
+                                                   [--no-refresh] [--gamma 0]
+Targets: issue 2, the default at every 1 costs at most 30 % extra; issue 11, at most 15 %.
 """
 
 from __future__ import annotations
@@ -62,37 +69,57 @@ def time_run(lmp, steps: int) -> tuple[float, float]:
     return time.perf_counter() - t0, time.thread_time() - c0
 
 
+def save_state(lmp) -> dict[str, np.ndarray]:
+    """Positions, velocities and spins by atom ID (copies)."""
+    order = np.argsort(lmp.id)
+    return {k: np.array(lmp.atom_array(k)[order]) for k in ("x", "v", "omega")}
+
+
+def restore_state(lmp, state: dict[str, np.ndarray]) -> None:
+    """Put every grain back where save_state found it (local order may have changed: the
+    layer script sorts atoms every 1000 steps)."""
+    ids = lmp.id - 1
+    for k, a in state.items():
+        lmp.atom_array(k)[:, :] = a[ids]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--side", type=int, default=200, help="grains per side (200 -> 40 000)")
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--gamma", type=float, default=0.25, help="plate friction coefficient")
+    ap.add_argument("--gamma", type=float, default=0.0,
+                    help="plate friction coefficient (default 0: the fix does all its work but "
+                         "the trajectory is plain LIGGGHTS's, so the ratio is the fix's cost alone)")
     ap.add_argument("--every", type=int, nargs="+", default=[1],
                     help="stress refresh intervals of the fix to time")
-    ap.add_argument("--no-own", action="store_true",
-                    help="skip the runs with keyword 'stress own' (the fix's own virial pass)")
+    ap.add_argument("--stress", nargs="+", default=["default", "own"],
+                    help="stress sources to time: default (compute stress/atom), own (the fix's "
+                         "own pass)")
+    ap.add_argument("--no-refresh", action="store_true",
+                    help="also time the fix that never refreshes its stress (the friction loop alone)")
     args = ap.parse_args()
     x, y, r = build(args.side)
     tmp = Path(tempfile.mkdtemp())
     half = 0.5 * args.side * 1e-3 + 5e-3
     modes: dict[str, tuple[int, str] | None] = {"plain LIGGGHTS": None}
     for k in args.every:
-        modes[f"default every {k}"] = (k, "")
-        if not args.no_own:
-            modes[f"stress own every {k}"] = (k, " stress own")
+        for st in args.stress:
+            modes[f"{st} every {k}"] = (k, "" if st == "default" else f" stress {st}")
+    if args.no_refresh:
+        modes["no refresh (friction loop)"] = (1000000, "")
     times: dict[str, list[tuple[float, float]]] = {m: [] for m in modes}
     with open_scene(tmp, x, y, r, box=(-half, half, -half, half), kn_N_per_m=1000.0,
                     gamman_per_s=2e4, dt_s=5e-6) as lmp:
         n = lmp.natoms
-
-        def set_drag():
-            set_radial_pull(lmp, x, y)
-
-        set_drag()
+        set_radial_pull(lmp, x, y)
         lmp.command("thermo_style custom step atoms")  # the layer script prints f_fric
         lmp.command("unfix fric")
-        lmp.command("run 200")                          # warm-up, builds lists
+        lmp.command("run 200")                          # warm-up: the grains come into contact
+        # no spatial sort: it would reorder the atoms (and the sums of their forces) at
+        # other steps of each run, and the runs' trajectories would part by round-off
+        lmp.command("atom_modify sort 0 0.0")
+        state = save_state(lmp)
         for _ in range(args.repeats):
             for mode, spec in modes.items():
                 if spec is not None:
@@ -101,8 +128,9 @@ def main() -> None:
                                  f"fix fric mobile plate_friction gamma {args.gamma} lambda 1.0 gap 0.001 "
                                  f"every {every}{stress}\n"
                                  "fix integ mobile nve/sphere\nfix e2d all enforce2d")
-                lmp.command("run 0")                   # re-init with the new fix list
-                set_drag()
+                restore_state(lmp, state)              # every mode runs the same steps
+                lmp.command("run 0")                   # re-init with the new fix list, new lists
+                set_radial_pull(lmp, x, y)
                 times[mode].append(time_run(lmp, args.steps))
                 if spec is not None:
                     lmp.command("unfix fric")          # deletes the default's compute too
@@ -117,7 +145,7 @@ def main() -> None:
               f"{wall[mode] / wall['plain LIGGGHTS']:>12.3f}{cpu[mode] / cpu['plain LIGGGHTS']:>11.3f}")
     print(f"cpu ratios ({' : '.join(times)}) = "
           + " : ".join(f"{cpu[m] / cpu['plain LIGGGHTS']:.3f}" for m in times))
-    print("target (issue 2): default every 1, ratio <= 1.30")
+    print("target (issue 11): the fix with its stress every step at most 1.15x plain LIGGGHTS")
 
 
 if __name__ == "__main__":

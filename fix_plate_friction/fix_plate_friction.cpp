@@ -51,13 +51,14 @@
    another contact model (or cohesion, rolling friction, a hybrid pair style)
    is an error in init(); model settings that change the force law but
    cannot be queried (absolute_damping, limitForce, tangential_damping off)
-   are not supported. Cost (bench/bench_plate_friction.py, 40 000 grains,
-   every 1, CPU time): plain LIGGGHTS 1.000, the default compute 1.438,
-   'stress own' 1.538 (a short rerun: 1.37 : 1.36, i.e. close) -- the own
-   pass is a second walk through the neighbour list and is not faster than
-   the tally inside the pair style's walk, and it supports one contact
-   model only: which is why it is not the default. Keyword every is what
-   makes the fix cheaper.
+   are not supported. Cost (bench/bench_plate_friction.py, 40 000 grains in
+   contact, every 1, gamma 0 so that every run follows plain LIGGGHTS's steps,
+   CPU time): plain LIGGGHTS 1.00, the friction loop alone (no stress refresh)
+   1.08-1.12, the default 1.23 (1.33 before it read Pair::vatom directly, see
+   pair_virial_direct), 'stress own' 1.39-1.40 -- the own pass is a second walk
+   through the neighbour list and costs more than the tally inside the pair
+   style's walk, and it supports one contact model only: which is why it is not
+   the default. Keyword every makes the fix cheaper still.
 
    Time stepping. LIGGGHTS integrates with velocity Verlet: in post_force
    the velocity is the half-step v(n-1/2) and the force f(n) set here moves
@@ -437,15 +438,57 @@ double **FixPlateFriction::refresh_stress()
   // next step on which it is needed. Pair styles tally the per-atom virial only on steps
   // a compute asked for; this tally is most of the cost of the fix, hence keyword every:
   // the next step asked for is the next one with a fresh stress.
+  bigint next = update->ntimestep + 1;
+  if (next % every_) next += every_ - next % every_;
+  if (double **s = pair_virial_direct()) {
+    stress_->addstep(next);         // the pair style tallies again on that step
+    return s;
+  }
   modify->clearstep_compute();
   if (!(stress_->invoked_flag & INVOKED_PERATOM)) {
     stress_->compute_peratom();
     stress_->invoked_flag |= INVOKED_PERATOM;
   }
-  bigint next = update->ntimestep + 1;
-  if (next % every_) next += every_ - next % every_;
   modify->addstep_compute(next);
   return stress_->array_atom;
+}
+
+/* ----------------------------------------------------------------------
+   The fix's own compute stress/atom (group all, keyword pair) with newton off
+   is, for the owned atoms, the pair style's per-atom virial tally times -nktv2p:
+   it clears 6 columns of owned atoms, adds the pair's vatom, has nothing to
+   reverse-communicate (newton off) and scales 6 columns. The fix reads only xx
+   and yy, so it takes them straight from Pair::vatom with the same operations
+   (0.0 + v, then * -nktv2p: the same bits, signed zeros included) and skips
+   three passes over six columns of every owned and ghost atom: about a third of
+   the cost of the stress (bench/bench_plate_friction.py). Anything else (a
+   user's compute, newton on, a step the pair did not tally) goes through the
+   compute, which also reports an untallied step as before. NULL: not taken.
+------------------------------------------------------------------------- */
+
+double **FixPlateFriction::pair_virial_direct()
+{
+  if (!own_stress_ || force->newton || !force->pair || !force->pair->vatom) return NULL;
+  if (update->vflag_atom != update->ntimestep || !force->pair->vflag_atom) return NULL;
+  const int nlocal = atom->nlocal;
+  if (atom->nmax > nmax_virial_) {
+    memory->destroy(virial_);
+    nmax_virial_ = atom->nmax;
+    memory->create(virial_, nmax_virial_, 2, "plate_friction:virial");
+  }
+  double **vatom = force->pair->vatom;
+  const double nktv2p = -force->nktv2p;
+  for (int i = 0; i < nlocal; i++) {
+    double sxx = 0.0;
+    double syy = 0.0;
+    sxx += vatom[i][0];
+    syy += vatom[i][1];
+    sxx *= nktv2p;
+    syy *= nktv2p;
+    virial_[i][0] = sxx;
+    virial_[i][1] = syy;
+  }
+  return virial_;
 }
 
 /* ---------------------------------------------------------------------- */

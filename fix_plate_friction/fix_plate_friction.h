@@ -77,6 +77,7 @@ class FixPlateFriction : public Fix {
   double parse_number(const char *key, const char *value);
   double parse_nonnegative(const char *key, const char *value);
   double **refresh_stress();
+  double **pair_virial_direct();
   void apply(double dt_kick, double **s);
   void init_own_virial();
   void read_pair_property(const char *name, double *table);

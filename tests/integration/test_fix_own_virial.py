@@ -116,7 +116,8 @@ def check(res: dict) -> None:
         np.testing.assert_allclose(own, ref, rtol=RTOL, atol=RTOL * scale, err_msg=name)
         np.testing.assert_array_equal(res[f"{name}_own_sliding"], res[f"{name}_default_sliding"],
                                       err_msg=name)
-        if iv == 0:     # stress ID of a user's compute: the default's code path, the same bits
+        if iv == 0:     # stress ID of a user's compute against the default (newton off: Pair::vatom read
+            # directly, without the compute): the same bits
             np.testing.assert_array_equal(res[f"{name}_compute"], ref, err_msg=name)
             np.testing.assert_array_equal(res[f"{name}_compute_sliding"], res[f"{name}_default_sliding"],
                                           err_msg=name)
