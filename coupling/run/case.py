@@ -178,6 +178,11 @@ class NumericsParams:
         solid spread into the inlet hole or beyond the rim); false: the plain kernel.
     overlap_pressure : solve the pressure of an interval on a second thread while LIGGGHTS
         runs it, the drag lagging the pressure by one interval (coupling/run/gas.py).
+    solver_rank_share : under ``mpirun -np 2`` with the overlapped solve, the grains of rank 0
+        (whose second thread also solves the pressure) as a fraction of rank 1's: the
+        simulation box is padded on one side so that LIGGGHTS's even split of it cuts the
+        layer there (rank 0 takes the low-x side), and the two ranks wait less for each other
+        (bench/bench_scaling.py). 1 = the even split; ignored on other rank counts.
     relax_s : longest DEM time before the valve opens [s]: the packing, made with the softer
         contacts of the preparation, relaxes its residual overlaps with this case's contacts
         and no gas until the plate friction holds every grain; the injection (t = 0) starts
@@ -205,6 +210,7 @@ class NumericsParams:
     relax_s: float = 0.02
     relax_until: str = "no_sliding"
     overlap_pressure: bool = True
+    solver_rank_share: float = 1.0
     smoothing_passes: int = 1
     smoothing_confined: bool = True
 
@@ -223,6 +229,8 @@ class NumericsParams:
         if not 1 <= self.min_steps_per_coupling <= self.steps_per_coupling:
             raise ValueError(f"need 1 <= min_steps_per_coupling ({self.min_steps_per_coupling}) <= "
                              f"steps_per_coupling ({self.steps_per_coupling})")
+        if not (math.isfinite(self.solver_rank_share) and 0.2 <= self.solver_rank_share <= 1.0):
+            raise ValueError(f"solver_rank_share must lie in [0.2, 1], got {self.solver_rank_share!r}")
         if self.smoothing_passes < 0:
             raise ValueError(f"smoothing_passes must be >= 0, got {self.smoothing_passes!r}")
         if not 0 < self.max_travel_per_coupling <= 1:

@@ -185,10 +185,21 @@ class InjectionRun:
         return run
 
     # --- set-up ------------------------------------------------------------------------
+    def _box_m(self) -> tuple[float, float, float, float]:
+        """The simulation box: the cell and a margin, square; under 2 ranks with the solve on
+        rank 0's second thread (``solver_rank_share`` < 1) padded at low x so that the even
+        split of the box in x (the longer side: LIGGGHTS cuts it) gives rank 0 that share of
+        the initial grains. The padding is empty space: the physics does not see it."""
+        nm = self.case.numerics
+        half = self.case.cell.r_out_m + 4 * float(self.r0.max()) + 4 * nm.cell_size_m
+        share = nm.solver_rank_share
+        if self.comm.Get_size() != 2 or share >= 1.0 or not nm.overlap_pressure or self.r0.size < 2:
+            return (-half, half, -half, half)
+        x_cut = float(np.quantile(self.x0, share / (1.0 + share)))      # rank 0: x < x_cut
+        return (min(-half, 2.0 * x_cut - half), max(half, 2.0 * x_cut + half), -half, half)
+
     def _write_start_data(self) -> None:
         case, cell = self.case, self.case.cell
-        margin = 4 * float(self.r0.max()) + 4 * case.numerics.cell_size_m
-        half = cell.r_out_m + margin
         self.data_file = self.run_dir / "initial.data"
         if self.rank == 0:
             write_text_atomic(self.run_dir / "config.toml", case.to_toml())
@@ -198,7 +209,7 @@ class InjectionRun:
                 xd, yd, rd = (np.concatenate([self.x0, xw]), np.concatenate([self.y0, yw]),
                               np.concatenate([self.r0, rw]))
                 types = np.concatenate([np.ones(self.x0.size, int), np.full(xw.size, FROZEN_TYPE)])
-            write_data(self.data_file, xd, yd, rd, self.density, box_m=(-half, half, -half, half), types=types,
+            write_data(self.data_file, xd, yd, rd, self.density, box_m=self._box_m(), types=types,
                        title=f"heleshaw injection start, case {case.name}")
         self.comm.Barrier()
 
@@ -277,9 +288,8 @@ class InjectionRun:
             self.lmp = None
         path = self.run_dir / name
         if self.rank == 0:
-            half = self.case.cell.r_out_m + 4 * float(self.r0.max()) + 4 * self.case.numerics.cell_size_m
             write_data(path, grains["x_m"], grains["y_m"], grains["r_m"], self.density,
-                       box_m=(-half, half, -half, half), ids=grains["id"],
+                       box_m=self._box_m(), ids=grains["id"],
                        velocities=(grains["vx_m_s"], grains["vy_m_s"]),
                        title=f"heleshaw {what}, case {self.case.name}")
         self.comm.Barrier()

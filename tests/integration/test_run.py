@@ -195,9 +195,10 @@ def test_killed_run_is_marked_incomplete_and_its_files_are_readable(tmp_path, ti
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("name", ["liggghts", "lammps"])
-def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing, name):
-    """The serial LIGGGHTS run against 2 ranks of either engine (mpirun: a process of its own)."""
+@pytest.mark.parametrize("name, share", [("liggghts", 1.0), ("lammps", 1.0), ("liggghts", 0.5)])
+def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing, name, share):
+    """The serial LIGGGHTS run against 2 ranks of either engine (mpirun: a process of its own);
+    with ``solver_rank_share`` 0.5 rank 0 takes a third of the grains (a box padded at low x)."""
     folder, packing = tiny_packing
     one, _, case = run_case(tmp_path / "one", tiny_packing, injection={"overpressure_pa": 70.0,
                                                                        "duration_s": 0.01})
@@ -209,7 +210,8 @@ def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing, name):
                OMPI_MCA_rmaps_base_oversubscribe="1")
     out = tmp_path / "two"
     proc = subprocess.run(["mpirun", "-np", "2", sys.executable, "-m", "coupling.cli", "run", str(case_dir),
-                           "--out", str(out), "--set", f'engine.name="{name}"'],
+                           "--out", str(out), "--set", f'engine.name="{name}"',
+                           "--set", f"numerics.solver_rank_share={share}"],
                           capture_output=True, text=True, errors="replace", env=env, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     two = json.loads((out / "summary.json").read_text())
@@ -220,6 +222,14 @@ def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing, name):
         a, b = one.summary[key], two[key]
         assert abs(a - b) <= 0.05 * a + case.measure.empty_pixel_m, (key, a, b)
     assert two["n_grains_final"] + two["n_grains_removed"] == two["n_grains_initial"]
+    box = [ln.split()[:2] for ln in (out / "initial.data").read_text().splitlines() if ln.endswith("xlo xhi")][0]
+    xlo, xhi = float(box[0]), float(box[1])
+    if share < 1.0:     # the even cut of the box lies where a third of the grains are on its left
+        x_cut = 0.5 * (xlo + xhi)
+        assert np.mean(packing.x_m < x_cut) == pytest.approx(1 / 3, abs=0.01)
+    else:
+        assert xlo == -xhi
+    assert "2 by 1 by 1 MPI processor grid" in (out / f"log.{name}").read_text()
 
 
 def test_a_settled_run_ends_itself_and_says_why(tmp_path, tiny_packing):

@@ -52,6 +52,7 @@ overpressure_pa = 100.0
     ("[gravity]\ng = 9.81", "unknown table [gravity]"),
     ("[output]\nsnapshot_every_s = 1e-6", "shorter than the shortest coupling interval"),
     ("[engine]\nname = \"lammps3\"", "name must be one of 'liggghts', 'lammps', got 'lammps3'"),
+    ("[numerics]\nsolver_rank_share = 1.5", "solver_rank_share must lie in [0.2, 1], got 1.5"),
 ])
 def test_bad_cases_are_refused_by_name(tmp_path, extra, message):
     with pytest.raises(UserError) as exc:
