@@ -522,8 +522,50 @@ def report(runs_dir: Path) -> None:
             body = body[:body.index(cal_start)] + block + body[body.index(cal_end) + len(cal_end):]
         else:
             body += "\n" + block + "\n"
+    cv_start, cv_end = "<!-- convergence:begin -->", "<!-- convergence:end -->"
+    lines = convergence_section(runs_dir)
+    if lines and cv_start in body and cv_end in body:
+        block = "\n".join([cv_start, "", *lines, "", cv_end])
+        body = body[:body.index(cv_start)] + block + body[body.index(cv_end) + len(cv_end):]
     DOC.write_text(body)
     print(f"wrote {DOC} ({len(rows)} runs)")
+
+
+#: Full-scale convergence of the calibrated reading: (reference folder under RUNS_DIR, the
+#: runs of the registry that change one numerical parameter). The references are the
+#: calibration's own runs at gamma 0.9375 (bench/calibrate_gamma.py).
+CONVERGENCE = [("g0.9375_2000", 2000, ["G0938_kn2_2000", "G0938_kn4_2000", "G0938_kn5_2000", "G0938_h05_2000"]),
+               ("g0.9375_3000", 3000, ["G0938_kn2_3000", "G0938_kn4_3000", "G0938_kn5_3000", "G0938_h05_3000"])]
+
+
+def convergence_section(runs_dir: Path) -> list[str]:
+    """r_i(t), k, grains out and grains moving of each variant beside its reference."""
+    out = ["| run | dP [kPa] | change | simulated [s] | regime | r_i 20 / 60 / 100 ms [mm] | r_i end [mm] | "
+           "k end | grains out | moving > 1 mm/s at end | ended |", "|" + " --- |" * 11]
+    prefix = "calibrated reading (gamma 0.9375), "
+    whats = {r.id: r.what.removeprefix(prefix).rsplit(", ", 1)[0] for r in RUNS}
+
+    def near(ts, name, t):       # snapshot times drift from round values when dt does not divide them
+        i = int(np.argmin(np.abs(ts["t_s"] - t)))
+        return float(ts[name][i]) if abs(ts["t_s"][i] - t) < 1e-3 else float("nan")
+
+    any_row = False
+    for ref, p, ids in CONVERGENCE:
+        for rid in [ref, *ids]:
+            d = runs_dir / rid
+            if not (d / "timeseries.csv").is_file():
+                continue
+            ts = _series(d)
+            s = json.loads((d / "summary.json").read_text()) if (d / "summary.json").is_file() \
+                else _partial_summary(d, ts)
+            ri = " / ".join(_fmt(1e3 * near(ts, "r_i_m", t), "{:.1f}") for t in (0.02, 0.06, 0.1))
+            moving = ts["n_moving"][-1] / max(ts["n_grains"][-1], 1)
+            any_row = True
+            out.append(f"| `{rid}` | {p / 1e3:g} | {'reference (kn 1000 N/m, dt 4 us, cell 1 mm)' if rid == ref else whats.get(rid, '')} | "
+                       f"{ts['t_s'][-1]:.2f} | {s.get('regime')} | {ri} | {_fmt(1e3 * (s.get('r_i_m') or float('nan')), '{:.1f}')} | "
+                       f"{_fmt(s.get('k'), '{:.3f}')} | {int(ts['n_removed'][-1])} | {100 * moving:.2f} % | "
+                       f"{s.get('end_reason', 'stopped (session time)')} |")
+    return out if any_row else []
 
 
 def calibration_section(runs_dir: Path) -> list[str]:
