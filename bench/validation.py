@@ -160,6 +160,13 @@ RUNS = [
     *[Run(f"G0938_fig13_{p}", f"calibrated reading (gamma 0.9375), Fig. 13, {p / 1e3:g} kPa", float(p), PAPER_PREP,
           {**LONG, **NO_FILL, "friction.gamma": 0.9375, "injection.duration_s": 0.45, **NEW_EXCHANGE})
       for p in (1780, 2200)],
+    # the paper calibrated gamma AND lambda (IV.B): less weight friction (the open rim can
+    # decompact, as in the paper's Fig. 12) and more Janssen friction (the compacted zone holds)
+    *[Run(f"L_g{g:g}_l{l:g}_{p}".replace(".", ""), f"stress-free, gamma {g:g}, lambda {l:g}, {p / 1e3:g} kPa",
+          float(p), PAPER_PREP,
+          {**LONG, **NO_FILL, "friction.gamma": g, "friction.janssen_lambda": l, "injection.duration_s": d,
+           **NEW_EXCHANGE})
+      for g, l in ((0.5, 3.0), (0.625, 2.0)) for p, d in ((3000, 0.3), (2000, 0.15))],
     # P1 of the stress-free reading at the calibrated gamma (bench/calibrate_gamma.py)
     *[Run(f"SF_P1_{p}", f"P1 bracket, stress-free, gamma 0.9375: {p} Pa", float(p), PAPER_PREP,
           {"output.snapshot_every_s": 0.005, "output.vtk": False, "output.figures": False,
