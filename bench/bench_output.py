@@ -8,10 +8,14 @@ handling a snapshot, interleaved, and prints the time the run's thread spends pe
   sequential   as before issue 11: write the npz (and VTK) in the run's thread, then
                measure, with the grid radius recomputed at each ask (no cache) and the
                region dilations and hole fills on the whole measure raster
-  background   as now: the npz (and VTK) handed to the writer thread of RunObserver,
-               measured in the run's thread with the grid radius cached and the morphology
-               on the regions' bounding boxes (coupling/measure/regions.dilate, fill_holes:
-               the same pixels)
+  background   as in the fourth session: the npz (and VTK) handed to the writer thread of
+               RunObserver, measured in the run's thread with the grid radius cached and the
+               morphology on the regions' bounding boxes (coupling/measure/regions.dilate,
+               fill_holes: the same pixels)
+  split        as now: the writer thread also computes the solid-fraction measures
+               (Measurer.measure_fraction: A_c, k, r_c, r_d, r_front); the run's thread
+               measures only the empty structure (Measurer.measure_empty), which decides
+               whether the run stops (the same values, merged: coupling.measure.merge_values)
 
 The background writes still cost CPU, on the other core (the DEM has one, the pressure
 solve the other, in a serial run with overlap_pressure). Divide by the DEM time per
@@ -67,7 +71,7 @@ def main() -> int:
     snaps = [read_snapshot(p) for p in paths[-args.snapshots:]]
     m = Measurer(read_snapshot(paths[0]), MeasureParams())
     out = Path(tempfile.mkdtemp())
-    times: dict[str, list[float]] = {"sequential": [], "background": []}
+    times: dict[str, list[float]] = {"sequential": [], "background": [], "split": []}
     writer = ThreadPoolExecutor(max_workers=1)
 
     def files(i, s):
@@ -87,9 +91,13 @@ def main() -> int:
                     m.measure(s)
                     _drop_radius_cache(m)
                     _whole_raster(False)
-                else:
+                elif mode == "background":
                     pending.append(writer.submit(files, i, s))
                     m.measure(s)
+                else:
+                    pending.append(writer.submit(files, i, s))
+                    v = m.measure_empty(s)
+                    pending.append(writer.submit(m.measure_fraction, s, v["A_i_m2"]))
                 times[mode].append(time.perf_counter() - t0)
             for f in pending:
                 f.result()
@@ -100,7 +108,8 @@ def main() -> int:
     print(f"{run}: {n} grains, {len(snaps)} snapshots x {args.repeats} repeats, vtk {args.vtk}")
     for k in times:
         print(f"  {k:<11} run-thread time per snapshot: mean {mean[k]:.3f} s, best {best[k]:.3f} s")
-    print(f"  ratio background / sequential (mean): {mean['background'] / mean['sequential']:.3f}")
+    print(f"  ratio background / sequential (mean): {mean['background'] / mean['sequential']:.3f}, "
+          f"split / sequential: {mean['split'] / mean['sequential']:.3f}")
     sm = run / "summary.json"
     if sm.is_file():
         s = json.loads(sm.read_text())
@@ -109,7 +118,8 @@ def main() -> int:
         if dem:
             per = dem / max(1, n_snap - 1)
             print(f"  DEM per snapshot interval in that run: {per:.1f} s -> share of the critical path: "
-                  f"sequential {mean['sequential'] / per:.1%}, background {mean['background'] / per:.1%}")
+                  f"sequential {mean['sequential'] / per:.1%}, background {mean['background'] / per:.1%}, "
+                  f"split {mean['split'] / per:.1%}")
     return 0
 
 

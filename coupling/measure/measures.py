@@ -149,12 +149,45 @@ class Measurer:
 
     def fields(self, snap: Any) -> MeasureFields:
         """All regions and measures of one snapshot (see MeasureFields)."""
-        p = self.params
+        values, empty, eg = self._empty_part(snap)
+        g, cov, out = self._fraction_part(snap)
+        fr = out.pop("_fields")
+        values = merge_values(values, self._fraction_values(values["A_i_m2"], out))
+        return MeasureFields(empty_grid=eg, fraction_grid=g, empty=empty, coverage=cov,
+                             front_outline=regions.front_outline(g, fr["front"]), values=values, **fr)
+
+    def measure(self, snap: Any) -> dict[str, Any]:
+        """The measures of one snapshot as a dict (keys: MEASURE_UNITS, plus t_s if given)."""
+        return merge_values(self.measure_empty(snap), self.measure_fraction(snap, None))
+
+    def measure_empty(self, snap: Any) -> dict[str, Any]:
+        """The measures of the empty structure and the grains (regime, breakthrough, r_i, r_min,
+        r_max, ratio, A_i, max_displacement, n_grains, n_removed; t_s if given): what a run
+        needs to decide whether it stops at this snapshot. The rest is measure_fraction's."""
+        return self._empty_part(snap)[0]
+
+    def measure_fraction(self, snap: Any, A_i_m2: float | None) -> dict[str, Any]:
+        """The solid-fraction measures of one snapshot (A_c, k, k_density, r_c, r_d, r_front);
+        ``A_i_m2`` (from measure_empty) gives k = A_i / A_c (None: measured here again).
+        Reads only the snapshot and this Measurer's initial state: a run may compute it on
+        another thread while it goes on (coupling/run/observe.py)."""
+        if A_i_m2 is None:
+            A_i_m2 = self._empty_part(snap)[0]["A_i_m2"]
+        out = self._fraction_part(snap)[2]
+        out.pop("_fields")
+        return self._fraction_values(A_i_m2, out)
+
+    def _checked_grains(self, snap: Any):
         r_in, r_out = _geometry(snap)
         if not (math.isclose(r_in, self.r_in_m) and math.isclose(r_out, self.r_out_m)):
             raise UserError(f"snapshot: cell geometry (r_in {r_in}, r_out {r_out}) differs from the "
                             f"initial state's ({self.r_in_m}, {self.r_out_m})")
-        x, y, r = check_grains(_get(snap, "x_m"), _get(snap, "y_m"), _get(snap, "r_m"), what="snapshot")
+        return check_grains(_get(snap, "x_m"), _get(snap, "y_m"), _get(snap, "r_m"), what="snapshot")
+
+    def _empty_part(self, snap: Any):
+        p = self.params
+        r_out = self.r_out_m
+        x, y, r = self._checked_grains(snap)
         ids = self._ids(snap, x.size)
         max_disp, n_removed = self._displacement(x, y, ids)
 
@@ -166,15 +199,6 @@ class Measurer:
         r_min, r_max = regions.boundary_radii(eg, empty)
         if breakthrough:
             r_max = r_out
-
-        # Solid-fraction measures (A_c, r_c, r_d, k).
-        g = self.fraction_grid
-        cov = disc_coverage(g, x, y, r)
-        out = fraction_measures_on(g, cov, self.coverage0, p, support=self.support,
-                                   rho_p0=self.rho_p0, rho_c0=self.rho_c0)
-        fr = out.pop("_fields")
-        A_c = out["A_c_m2"]
-        k = A_i / A_c if A_c > 0 else float("nan")
 
         ratio = r_max / r_min if r_min > 0 else float("inf")
         if max_disp < p.displacement_threshold_m and n_removed == 0:
@@ -188,19 +212,35 @@ class Measurer:
         values = {
             "regime": regime, "breakthrough": breakthrough,
             "r_i_m": r_max, "r_min_m": r_min, "r_max_m": r_max, "ratio": ratio,
-            "A_i_m2": A_i, "A_c_m2": A_c, "k": k, "k_density": out["k_density"],
-            "r_c_m": out["r_c_m"], "r_d_m": out["r_d_m"], "r_front_m": out["r_front_m"],
-            "max_displacement_m": max_disp, "n_grains": int(x.size), "n_removed": n_removed,
+            "A_i_m2": A_i, "max_displacement_m": max_disp, "n_grains": int(x.size), "n_removed": n_removed,
         }
         t = _get(snap, "t_s")
         if t is not None:
             values = {"t_s": float(np.asarray(t))} | values
-        return MeasureFields(empty_grid=eg, fraction_grid=g, empty=empty, coverage=cov,
-                             front_outline=regions.front_outline(g, fr["front"]), values=values, **fr)
+        return values, empty, eg
 
-    def measure(self, snap: Any) -> dict[str, Any]:
-        """The measures of one snapshot as a dict (keys: MEASURE_UNITS, plus t_s if given)."""
-        return self.fields(snap).values
+    def _fraction_part(self, snap: Any):
+        # Solid-fraction measures (A_c, r_c, r_d, k).
+        x, y, r = self._checked_grains(snap)
+        g = self.fraction_grid
+        cov = disc_coverage(g, x, y, r)
+        out = fraction_measures_on(g, cov, self.coverage0, self.params, support=self.support,
+                                   rho_p0=self.rho_p0, rho_c0=self.rho_c0)
+        return g, cov, out
+
+    @staticmethod
+    def _fraction_values(A_i_m2: float, out: dict[str, Any]) -> dict[str, Any]:
+        A_c = out["A_c_m2"]
+        return {"A_c_m2": A_c, "k": A_i_m2 / A_c if A_c > 0 else float("nan"), "k_density": out["k_density"],
+                "r_c_m": out["r_c_m"], "r_d_m": out["r_d_m"], "r_front_m": out["r_front_m"]}
+
+
+def merge_values(empty: dict[str, Any], fraction: dict[str, Any]) -> dict[str, Any]:
+    """measure_empty's and measure_fraction's values as one dict in MEASURE_UNITS order (t_s
+    first if given): the columns of timeseries.csv."""
+    both = {**empty, **fraction}
+    head = {"t_s": both["t_s"]} if "t_s" in both else {}
+    return head | {k: both[k] for k in MEASURE_UNITS if k in both}
 
 
 def measure_all(snapshot: Any, initial_snapshot: Any, params: MeasureParams | None = None) -> dict[str, Any]:

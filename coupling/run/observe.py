@@ -19,6 +19,7 @@ from coupling.errors import NumericalError
 from coupling.io import TimeseriesWriter, write_json_atomic, write_snapshot, write_vtk
 from coupling.io.snapshots import Snapshot
 from coupling.measure import MEASURE_UNITS, Measurer, summarize_series
+from coupling.measure.measures import merge_values
 from coupling.measure.series import run_measures
 from coupling.pressure import permeability_from_solid_fraction_2d
 
@@ -136,15 +137,22 @@ class RunObserver:
         # Snapshot files (npz, VTK) are written by one background thread while the run goes
         # on: compressing and writing release the GIL, and so does the engine's run command,
         # so the writing overlaps the DEM (issue 11: snapshots off the critical path). The
-        # measures stay in the run's thread: whether the run stops at this snapshot needs them.
+        # measures of the empty structure stay in the run's thread: whether the run stops at
+        # this snapshot needs them. The solid-fraction measures (A_c, k, r_c, r_d, r_front:
+        # more than half the cost) follow on the same thread; a row reaches timeseries.csv
+        # once they are in, in order, and every row is whole before a checkpoint or the summary.
         self._writer: ThreadPoolExecutor | None = None
         self._pending: list[Future] = []
+        self._rows_waiting: list[tuple[int, Future]] = []     # (index in rows, fraction measures)
+
+    def _background(self) -> ThreadPoolExecutor:
+        if self._writer is None:
+            self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="heleshaw-snapshots")
+        return self._writer
 
     def _write_in_background(self, fn, *args) -> None:
         self._check_writes(wait=False)
-        if self._writer is None:
-            self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="heleshaw-snapshots")
-        self._pending.append(self._writer.submit(fn, *args))
+        self._pending.append(self._background().submit(fn, *args))
 
     def _check_writes(self, wait: bool) -> None:
         """Raise the error of a failed write; with ``wait``, first wait for every write."""
@@ -156,9 +164,22 @@ class RunObserver:
                 keep.append(f)
         self._pending = keep
 
+    def _complete_rows(self, wait: bool) -> None:
+        """Merge the solid-fraction measures into their rows and append the rows to
+        timeseries.csv, in order (a row waits for the ones before it); with ``wait``, all."""
+        while self._rows_waiting and (wait or self._rows_waiting[0][1].done()):
+            i, fut = self._rows_waiting.pop(0)
+            row = self.rows[i]
+            measures = merge_values({k: row[k] for k in MEASURE_UNITS if k in row} | {"t_s": row["t_s"]},
+                                    fut.result())    # a failed measure raises here, in the run's thread
+            self.rows[i] = row = measures | {k: v for k, v in row.items() if k not in measures}
+            self.ts.append(row)
+
     def flush(self) -> None:
-        """Wait until every snapshot handed to the writer is on disk (checkpoints, the end)."""
+        """Wait until every snapshot handed to the writer is on disk and every row measured and
+        in timeseries.csv (checkpoints, the end)."""
         self._check_writes(wait=True)
+        self._complete_rows(wait=True)
 
     def close(self, raise_errors: bool = True) -> None:
         """Flush and stop the writer thread (the run's end; after another error, with
@@ -211,7 +232,8 @@ class RunObserver:
         self._write_in_background(self._write_files, index, snap, snapshot)
         if self.measurer is None:
             self.measurer = Measurer(snapshot, case.measure)
-        values = self.measurer.measure(snapshot)
+        values = self.measurer.measure_empty(snapshot)
+        fraction = self._background().submit(self.measurer.measure_fraction, snapshot, values["A_i_m2"])
         row = {"t_s": t_s, **values}
         solver, gas = run.solver, run.gas
         if solver is not None:
@@ -232,11 +254,12 @@ class RunObserver:
                    max_overlap_frac=overlap, wall_s=round(time.perf_counter() - run.t_wall0, 3))
         if self.ts is None:
             units = {**MEASURE_UNITS, **EXTRA_UNITS}
-            columns = (["t_s"] + [c for c in values if c != "t_s"]
-                       + [c for c in EXTRA_UNITS if c not in values and c != "t_s"])
+            columns = (["t_s"] + [c for c in MEASURE_UNITS if c != "t_s"]
+                       + [c for c in EXTRA_UNITS if c not in MEASURE_UNITS and c != "t_s"])
             self.ts = TimeseriesWriter(self.run_dir / "timeseries.csv", columns, units)
-        self.ts.append(row)
         self.rows.append(row)
+        self._rows_waiting.append((len(self.rows) - 1, fraction))
+        self._complete_rows(wait=False)
         self.progress.update(t_s, row.get("r_i_m", float("nan")), run.n_removed, row.get("regime"))
         return row
 
