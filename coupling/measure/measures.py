@@ -177,14 +177,14 @@ class Measurer:
         out.pop("_fields")
         return self._fraction_values(A_i_m2, out)
 
-    def _checked_grains(self, snap: Any):
+    def _checked_grains(self, snap: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r_in, r_out = _geometry(snap)
         if not (math.isclose(r_in, self.r_in_m) and math.isclose(r_out, self.r_out_m)):
             raise UserError(f"snapshot: cell geometry (r_in {r_in}, r_out {r_out}) differs from the "
                             f"initial state's ({self.r_in_m}, {self.r_out_m})")
         return check_grains(_get(snap, "x_m"), _get(snap, "y_m"), _get(snap, "r_m"), what="snapshot")
 
-    def _empty_part(self, snap: Any):
+    def _empty_part(self, snap: Any) -> tuple[dict[str, Any], np.ndarray, CellGrid]:
         p = self.params
         r_out = self.r_out_m
         x, y, r = self._checked_grains(snap)
@@ -219,7 +219,7 @@ class Measurer:
             values = {"t_s": float(np.asarray(t))} | values
         return values, empty, eg
 
-    def _fraction_part(self, snap: Any):
+    def _fraction_part(self, snap: Any) -> tuple[CellGrid, np.ndarray, dict[str, Any]]:
         # Solid-fraction measures (A_c, r_c, r_d, k).
         x, y, r = self._checked_grains(snap)
         g = self.fraction_grid
