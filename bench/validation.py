@@ -166,7 +166,7 @@ RUNS = [
           float(p), PAPER_PREP,
           {**LONG, **NO_FILL, "friction.gamma": g, "friction.janssen_lambda": l, "injection.duration_s": d,
            **NEW_EXCHANGE})
-      for g, l in ((0.5, 3.0), (0.625, 2.0)) for p, d in ((3000, 0.3), (2000, 0.15))],
+      for g, l in ((0.5, 3.0), (0.625, 2.0), (0.9375, 2.0)) for p, d in ((3000, 0.3), (2000, 0.15))],
     # P1 of the stress-free reading at the calibrated gamma (bench/calibrate_gamma.py)
     *[Run(f"SF_P1_{p}", f"P1 bracket, stress-free, gamma 0.9375: {p} Pa", float(p), PAPER_PREP,
           {"output.snapshot_every_s": 0.005, "output.vtk": False, "output.figures": False,
