@@ -30,6 +30,8 @@
 #include "compute.h"
 #include "domain.h"
 #include "error.h"
+#include "force.h"
+#include "pair.h"
 #include "memory.h"
 #include "modify.h"
 #include "update.h"
@@ -107,7 +109,7 @@ double FixPlateFriction::parse_nonnegative(const char *key, const char *value)
 
 FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
     Fix(lmp, narg, arg), gravity_given_(0), every_(1), id_stress_(nullptr), own_stress_(0),
-    stress_(nullptr), peratom_(nullptr), totals_reduced_(0)
+    stress_(nullptr), peratom_(nullptr), totals_reduced_(0), virial_(nullptr), nmax_virial_(0)
 {
   char msg[512];
   law_.gamma = law_.lambda = law_.gap = -1.0;
@@ -208,6 +210,7 @@ FixPlateFriction::~FixPlateFriction()
 {
   atom->delete_callback(id, Atom::GROW);
   memory->destroy(peratom_);
+  memory->destroy(virial_);
   if (own_stress_ && id_stress_ && modify->find_compute(id_stress_) >= 0)
     modify->delete_compute(id_stress_);
   delete[] id_stress_;
@@ -280,15 +283,54 @@ double **FixPlateFriction::refresh_stress()
   // steps a compute asked for (compute stress/atom stops with "Per-atom virial was not
   // tallied on needed timestep" otherwise); the next step asked for is the next one
   // with a fresh stress (keyword every).
+  bigint next = update->ntimestep + 1;
+  if (next % every_) next += every_ - next % every_;
+  if (double **s = pair_virial_direct()) {
+    stress_->addstep(next);         // the pair style tallies again on that step
+    return s;
+  }
   modify->clearstep_compute();
   if (!(stress_->invoked_flag & Compute::INVOKED_PERATOM)) {
     stress_->compute_peratom();
     stress_->invoked_flag |= Compute::INVOKED_PERATOM;
   }
-  bigint next = update->ntimestep + 1;
-  if (next % every_) next += every_ - next % every_;
   modify->addstep_compute(next);
   return stress_->array_atom;
+}
+
+/* ----------------------------------------------------------------------
+   As in the LIGGGHTS fix: the fix's own compute stress/atom (group all, NULL
+   pair) with newton off gives the owned atoms the pair style's per-atom virial
+   tally times -nktv2p (cleared columns, + vatom, no reverse communication, the
+   scaling); xx and yy are read from Pair::vatom directly with the same
+   operations (the same bits), which skips the compute's passes over six columns
+   of every atom. Anything else goes through the compute. NULL: not taken.
+------------------------------------------------------------------------- */
+
+double **FixPlateFriction::pair_virial_direct()
+{
+  Pair *pair = force->pair;
+  if (!own_stress_ || force->newton || !pair || !pair->compute_flag || !pair->vatom) return nullptr;
+  if (update->vflag_atom != update->ntimestep || !pair->vflag_atom) return nullptr;
+  const int nlocal = atom->nlocal;
+  if (atom->nmax > nmax_virial_) {
+    memory->destroy(virial_);
+    nmax_virial_ = atom->nmax;
+    memory->create(virial_, nmax_virial_, 2, "plate_friction:virial");
+  }
+  double **vatom = pair->vatom;
+  const double nktv2p = -force->nktv2p;
+  for (int i = 0; i < nlocal; i++) {
+    double sxx = 0.0;
+    double syy = 0.0;
+    sxx += vatom[i][0];
+    syy += vatom[i][1];
+    sxx *= nktv2p;
+    syy *= nktv2p;
+    virial_[i][0] = sxx;
+    virial_[i][1] = syy;
+  }
+  return virial_;
 }
 
 /* ---------------------------------------------------------------------- */

@@ -70,7 +70,11 @@ class FixPlateFriction : public Fix {
   double parse_number(const char *key, const char *value);
   double parse_nonnegative(const char *key, const char *value);
   double **refresh_stress();
+  double **pair_virial_direct();
   void apply(double dt_kick, double **s);
+
+  double **virial_;     // xx, yy of Pair::vatom times -nktv2p (pair_virial_direct)
+  int nmax_virial_;
 };
 
 }    // namespace LAMMPS_NS

@@ -134,6 +134,38 @@ def test_janssen_screening_along_a_loaded_chain(tmp_path, every, volume, engine)
     assert abs(L_fit / L_continuum - 1) < 5e-3, (L_fit, L_continuum)
 
 
+def test_the_default_stress_has_the_bits_of_a_user_compute(tmp_path, engine):
+    """Without keyword stress the fix reads its contact stress from the pair style's per-atom
+    virial directly (newton off, pair_virial_direct); with ``stress ID`` it goes through the
+    named compute stress/atom. The two must give the same bits: P_par of every grain and the
+    sliding count of 256 grains jammed by a pull toward 4 frozen grains, over 3000 steps."""
+    from dem import jittered_lattice
+    x, y, r = jittered_lattice(16, 4321)
+    types = np.ones(x.size, int)
+    types[np.argsort(x * x + y * y)[:4]] = 2
+    compute = {"liggghts": "stress/atom pair", "lammps": "stress/atom NULL pair"}[engine]
+    fric = f"fix fric mobile plate_friction gamma {GAMMA} lambda 1.0 gap {GAP_M}"
+    results = []
+    for variant in ("default", "compute"):
+        sub = tmp_path / variant
+        sub.mkdir()
+        with open_scene(sub, x, y, r, types, box=(-0.015, 0.015, -0.015, 0.015), kn_N_per_m=1000.0,
+                        gamman_per_s=5e3, dt_s=5e-6, engine=engine) as lmp:
+            # the script's fix fric replaced in place (its place in the fix list kept)
+            lmp.commands([fric] if variant == "default" else [f"compute mine all {compute}", fric + " stress mine"])
+            ids = lmp.id - 1
+            f = lmp.external_forces("drag")
+            f[:, :] = 0.0
+            f[:, 0] = -1e-2 * x[ids]
+            f[:, 1] = -1e-2 * y[ids]
+            lmp.command("run 3000")
+            results.append((by_id(lmp, lmp.fix_peratom("fric")[:, 0]), lmp.fix_scalar("fric")))
+    (p_default, n_default), (p_compute, n_compute) = results
+    assert np.count_nonzero(p_default > 0) > 120     # a jammed packing: half the grains under stress
+    np.testing.assert_array_equal(p_default, p_compute)
+    assert n_default == n_compute
+
+
 @pytest.mark.parametrize("args, message", [
     ("gamma -0.1 lambda 1 gap 0.001", "'gamma' must be >= 0"),
     ("gamma 0.25 lambda 1", "missing required keyword 'gap'"),
