@@ -321,6 +321,8 @@ def run_row(runs_dir: Path, run: Run) -> str | None:
     if not (d / "timeseries.csv").is_file():
         return None
     ts = _series(d)
+    if len(ts.get("t_s", ())) == 0:       # started: the header only, no snapshot measured yet
+        return None
     if (d / "summary.json").is_file():
         s = json.loads((d / "summary.json").read_text())
     else:                 # stopped before its end (the session's time): the series so far
@@ -563,6 +565,8 @@ def convergence_section(runs_dir: Path) -> list[str]:
             if not (d / "timeseries.csv").is_file():
                 continue
             ts = _series(d)
+            if len(ts.get("t_s", ())) == 0:
+                continue
             s = json.loads((d / "summary.json").read_text()) if (d / "summary.json").is_file() \
                 else _partial_summary(d, ts)
             ri = " / ".join(_fmt(1e3 * near(ts, "r_i_m", t), "{:.1f}") for t in (0.02, 0.06, 0.1))
