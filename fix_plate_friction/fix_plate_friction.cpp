@@ -476,18 +476,7 @@ double **FixPlateFriction::pair_virial_direct()
     nmax_virial_ = atom->nmax;
     memory->create(virial_, nmax_virial_, 2, "plate_friction:virial");
   }
-  double **vatom = force->pair->vatom;
-  const double nktv2p = -force->nktv2p;
-  for (int i = 0; i < nlocal; i++) {
-    double sxx = 0.0;
-    double syy = 0.0;
-    sxx += vatom[i][0];
-    syy += vatom[i][1];
-    sxx *= nktv2p;
-    syy *= nktv2p;
-    virial_[i][0] = sxx;
-    virial_[i][1] = syy;
-  }
+  heleshaw::pair_virial_xx_yy(force->pair->vatom, -force->nktv2p, nlocal, virial_);
   return virial_;
 }
 

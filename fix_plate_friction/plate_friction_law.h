@@ -166,6 +166,25 @@ inline void plate_friction_apply(double **v, double **f, const double *radius, c
   totals[TOT_BOUND] = sum_bound;
 }
 
+/* The xx, yy columns that compute stress/atom ... pair gives the owned atoms 0 .. nlocal-1
+   with newton off (its stress array cleared, the pair style's per-atom virial vatom added,
+   nothing reverse-communicated, then scaled by -nktv2p), with the same operations so that
+   the bits are the same, signed zeros included: out[i][a] = (0.0 + vatom[i][a]) * scale,
+   scale = -nktv2p. Both fixes read their default stress this way (pair_virial_direct). */
+inline void pair_virial_xx_yy(double **vatom, double scale, int nlocal, double **out)
+{
+  for (int i = 0; i < nlocal; i++) {
+    double sxx = 0.0;
+    double syy = 0.0;
+    sxx += vatom[i][0];
+    syy += vatom[i][1];
+    sxx *= scale;
+    syy *= scale;
+    out[i][0] = sxx;
+    out[i][1] = syy;
+  }
+}
+
 }  // namespace heleshaw
 
 #endif
