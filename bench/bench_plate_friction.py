@@ -9,20 +9,23 @@ Runs the same packing, steps and drag in one process, side by side:
   stress own every N        keyword ``stress own``: the fix accumulates the contact virial
                             itself in a pass over the pair style's neighbour list
 
-the modes interleaved several times (best of each taken: the machine is shared), each run
+the modes run back to back in each of several rounds (the median of the rounds' ratios is
+the figure: the machine is shared, and its speed drifts from one round to the next), each run
 from the same saved state (positions, velocities, spins by atom ID), and prints steps per
 second and the ratio to plain LIGGGHTS. With the default gamma = 0 the fix does all its work
 (stress, bound, stick/slide test) but exerts no force, so every mode takes plain LIGGGHTS's
 steps with its contacts: the ratio is the cost of the fix alone (with gamma > 0 the held
 grains keep more contacts than the plain run's, and the ratio mixes that in). The fix's
 keyword ``every N`` refreshes the per-atom stress every N steps; ``--no-refresh`` times the
-friction loop without any stress. Measured (40 000 grains, 1000 steps, every 1, CPU time,
-fifth session): plain 1.00 : default 1.23 : stress own 1.39 : friction loop alone 1.10;
-the default was 1.33 before it read the pair style's per-atom virial directly. The packing
+friction loop without any stress. Measured (40 000 grains, 500 steps, 9 rounds, every 1, CPU
+time, seventh session): plain 1.00 : default 1.17 : stress own 1.39 : friction loop alone
+1.06-1.08; the default was 1.23-1.24 before the loop took two grains per packed division
+(plate_friction_law.h) and 1.33 before it read the pair style's per-atom virial directly. The
+default minus the friction loop (about 0.10) is the pair style's per-atom virial tally. The packing
 is a square lattice of polydisperse discs (diameters 1.00-1.04 mm at 1 mm spacing, so every
 grain has its 4 neighbours in contact), gently pulled toward the centre.
 
-    .venv/bin/python bench/bench_plate_friction.py [--side 200] [--steps 1000] [--repeats 3]
+    .venv/bin/python bench/bench_plate_friction.py [--side 200] [--steps 500] [--repeats 9]
                                                    [--every 1 4] [--stress default own]
                                                    [--no-refresh] [--gamma 0]
 Targets: issue 2, the default at every 1 costs at most 30 % extra; issue 11, at most 15 %.
@@ -86,8 +89,9 @@ def restore_state(lmp, state: dict[str, np.ndarray]) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--side", type=int, default=200, help="grains per side (200 -> 40 000)")
-    ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--repeats", type=int, default=9,
+                    help="rounds; each runs every mode once, back to back")
     ap.add_argument("--gamma", type=float, default=0.0,
                     help="plate friction coefficient (default 0: the fix does all its work but "
                          "the trajectory is plain LIGGGHTS's, so the ratio is the fix's cost alone)")
@@ -136,15 +140,24 @@ def main() -> None:
                     lmp.command("unfix fric")          # deletes the default's compute too
     wall = {m: min(t[0] for t in ts) for m, ts in times.items()}
     cpu = {m: min(t[1] for t in ts) for m, ts in times.items()}
-    print(f"grains: {n}, steps per run: {args.steps}, repeats: {args.repeats} (best of each), "
+    # the ratio of each round (the modes run back to back, so a slow spell of the shared
+    # machine that spans a round cancels), and its median over the rounds: steadier than
+    # the ratio of the best times when the machine's speed drifts between rounds
+    rounds = {m: [a[1] / b[1] for a, b in zip(ts, times["plain LIGGGHTS"])] for m, ts in times.items()}
+    median = {m: float(np.median(v)) for m, v in rounds.items()}
+    print(f"grains: {n}, steps per run: {args.steps}, rounds: {args.repeats}, "
           f"plate friction gamma {args.gamma}")
-    print(f"{'run':<32}{'wall s':>9}{'cpu s':>9}{'grain-steps/s':>15}{'ratio wall':>12}{'ratio cpu':>11}")
+    print(f"{'run':<32}{'wall s':>9}{'cpu s':>9}{'grain-steps/s':>15}{'ratio wall':>12}{'ratio cpu':>11}"
+          f"{'median':>9}{'rounds min-max':>17}")
     for mode in times:
         rate = n * args.steps / cpu[mode]
         print(f"{mode:<32}{wall[mode]:>9.3f}{cpu[mode]:>9.3f}{rate:>15.3e}"
-              f"{wall[mode] / wall['plain LIGGGHTS']:>12.3f}{cpu[mode] / cpu['plain LIGGGHTS']:>11.3f}")
-    print(f"cpu ratios ({' : '.join(times)}) = "
-          + " : ".join(f"{cpu[m] / cpu['plain LIGGGHTS']:.3f}" for m in times))
+              f"{wall[mode] / wall['plain LIGGGHTS']:>12.3f}{cpu[mode] / cpu['plain LIGGGHTS']:>11.3f}"
+              f"{median[mode]:>9.3f}{min(rounds[mode]):>9.3f}-{max(rounds[mode]):.3f}")
+    print("(wall s, cpu s: best of the rounds; ratio wall, ratio cpu: of the best times; median: "
+          "of the rounds' cpu ratios)")
+    print(f"median cpu ratios ({' : '.join(times)}) = "
+          + " : ".join(f"{median[m]:.3f}" for m in times))
     print("target (issue 11): the fix with its stress every step at most 1.15x plain LIGGGHTS")
 
 

@@ -53,12 +53,17 @@
    cannot be queried (absolute_damping, limitForce, tangential_damping off)
    are not supported. Cost (bench/bench_plate_friction.py, 40 000 grains in
    contact, every 1, gamma 0 so that every run follows plain LIGGGHTS's steps,
-   CPU time): plain LIGGGHTS 1.00, the friction loop alone (no stress refresh)
-   1.08-1.12, the default 1.23 (1.33 before it read Pair::vatom directly, see
-   pair_virial_direct), 'stress own' 1.39-1.40 -- the own pass is a second walk
-   through the neighbour list and costs more than the tally inside the pair
-   style's walk, and it supports one contact model only: which is why it is not
-   the default. Keyword every makes the fix cheaper still.
+   CPU time, median of 9 rounds): plain LIGGGHTS 1.00, the friction loop alone
+   (no stress refresh) 1.06-1.08 (1.11 before the loop took two atoms per packed
+   division and square root, read flat arrays and left its totals until they are
+   asked for: heleshaw::plate_friction_apply), the default 1.17 (1.23-1.24 before;
+   1.33 before it read Pair::vatom directly, see pair_virial_direct), 'stress own'
+   1.39 -- the own pass is a second walk through the neighbour list and costs
+   more than the tally inside the pair style's walk, and it supports one contact
+   model only: which is why it is not the default. Of the default's 0.17, about
+   0.10 is the pair style's own per-atom virial (Pair::ev_setup clearing six
+   columns, Pair::ev_tally_xyz on every contact), which only a pair style of our
+   own could avoid. Keyword every makes the fix cheaper still.
 
    Time stepping. LIGGGHTS integrates with velocity Verlet: in post_force
    the velocity is the half-step v(n-1/2) and the force f(n) set here moves
@@ -427,11 +432,11 @@ void FixPlateFriction::init_list(int /*id*/, NeighList *ptr)
 
 /* ---------------------------------------------------------------------- */
 
-double **FixPlateFriction::refresh_stress()
+heleshaw::StressSource FixPlateFriction::refresh_stress()
 {
   if (!stress_) {
     compute_own_virial();
-    return virial_;
+    return heleshaw::stress_rows(virial_, 2);
   }
   // LIGGGHTS's protocol for a compute that a fix invokes (as fix ave/atom, ave/time do):
   // clear the computes' invoked flags, invoke it unless invoked already, then ask for the
@@ -440,9 +445,9 @@ double **FixPlateFriction::refresh_stress()
   // the next step asked for is the next one with a fresh stress.
   bigint next = update->ntimestep + 1;
   if (next % every_) next += every_ - next % every_;
-  if (double **s = pair_virial_direct()) {
+  if (pair_virial_direct()) {
     stress_->addstep(next);         // the pair style tallies again on that step
-    return s;
+    return heleshaw::pair_virial_rows(force->pair->vatom, -force->nktv2p);
   }
   modify->clearstep_compute();
   if (!(stress_->invoked_flag & INVOKED_PERATOM)) {
@@ -450,7 +455,7 @@ double **FixPlateFriction::refresh_stress()
     stress_->invoked_flag |= INVOKED_PERATOM;
   }
   modify->addstep_compute(next);
-  return stress_->array_atom;
+  return heleshaw::stress_rows(stress_->array_atom, stress_->size_peratom_cols);
 }
 
 /* ----------------------------------------------------------------------
@@ -458,26 +463,19 @@ double **FixPlateFriction::refresh_stress()
    is, for the owned atoms, the pair style's per-atom virial tally times -nktv2p:
    it clears 6 columns of owned atoms, adds the pair's vatom, has nothing to
    reverse-communicate (newton off) and scales 6 columns. The fix reads only xx
-   and yy, so it takes them straight from Pair::vatom with the same operations
-   (0.0 + v, then * -nktv2p: the same bits, signed zeros included) and skips
-   three passes over six columns of every owned and ghost atom: about a third of
+   and yy, so its loop takes them straight from Pair::vatom with the same
+   operations (0.0 + v, then * -nktv2p: the same bits, signed zeros included;
+   heleshaw::pair_virial_rows) and skips the compute's three passes over six
+   columns of every owned and ghost atom, and any copy of its own: about half
    the cost of the stress (bench/bench_plate_friction.py). Anything else (a
    user's compute, newton on, a step the pair did not tally) goes through the
-   compute, which also reports an untallied step as before. NULL: not taken.
+   compute, which also reports an untallied step as before. Whether it is taken.
 ------------------------------------------------------------------------- */
 
-double **FixPlateFriction::pair_virial_direct()
+bool FixPlateFriction::pair_virial_direct()
 {
-  if (!own_stress_ || force->newton || !force->pair || !force->pair->vatom) return NULL;
-  if (update->vflag_atom != update->ntimestep || !force->pair->vflag_atom) return NULL;
-  const int nlocal = atom->nlocal;
-  if (atom->nmax > nmax_virial_) {
-    memory->destroy(virial_);
-    nmax_virial_ = atom->nmax;
-    memory->create(virial_, nmax_virial_, 2, "plate_friction:virial");
-  }
-  heleshaw::pair_virial_xx_yy(force->pair->vatom, -force->nktv2p, nlocal, virial_);
-  return virial_;
+  if (!own_stress_ || force->newton || !force->pair || !force->pair->vatom) return false;
+  return update->vflag_atom == update->ntimestep && force->pair->vflag_atom;
 }
 
 /* ---------------------------------------------------------------------- */
@@ -491,22 +489,22 @@ void FixPlateFriction::setup(int /*vflag*/)
 
 void FixPlateFriction::post_force(int /*vflag*/)
 {
-  apply(update->dt, update->ntimestep % every_ == 0 ? refresh_stress() : NULL);
+  apply(update->dt, update->ntimestep % every_ == 0 ? refresh_stress() : heleshaw::no_fresh_stress());
 }
 
 /* ----------------------------------------------------------------------
-   s: per-atom pair stress x volume, s[i][0], s[i][1] = -nktv2p sum_j (1/2) r_ij,a F_ij,a
-   (a = x, y) over the contacts of i, from the compute stress/atom or the own pass; NULL
-   between refreshes (keyword every): each grain's last P_par is used. The loop over the
+   s: where the per-atom pair stress x volume comes from (heleshaw::StressSource): the
+   pair style's vatom, the compute stress/atom or the own pass; none between refreshes
+   (keyword every): each grain's last P_par is used. The loop over the
    grains is heleshaw::plate_friction_apply (plate_friction_law.h, shared with the LAMMPS
    fix), the same operations in the same order as when it was written here.
 ------------------------------------------------------------------------- */
 
-void FixPlateFriction::apply(double dt_kick, double **s)
+void FixPlateFriction::apply(double dt_kick, const heleshaw::StressSource &s)
 {
   totals_reduced_ = 0;
   heleshaw::plate_friction_apply(atom->v, atom->f, atom->radius, atom->rmass, atom->mask, groupbit,
-                                 atom->nlocal, s, peratom_, law_, dt_kick, totals_);
+                                 atom->nlocal, s, peratom_, law_, dt_kick);
 }
 
 /* ----------------------------------------------------------------------
@@ -701,6 +699,8 @@ double FixPlateFriction::compute_scalar()
 double FixPlateFriction::compute_vector(int n)
 {
   if (!totals_reduced_) {
+    // the sums of the last step, from its per-atom output (not paid for on every step)
+    heleshaw::plate_friction_totals(peratom_, atom->mask, groupbit, atom->nlocal, totals_);
     MPI_Allreduce(totals_, totals_all_, NTOTALS, MPI_DOUBLE, MPI_SUM, world);
     totals_reduced_ = 1;
   }

@@ -61,7 +61,7 @@ class FixPlateFriction : public Fix {
   class Compute *stress_;
   class NeighList *list_;     // copy of the granular pair's list (stress own)
   class PairGran *pair_;
-  double **virial_;     // own per-atom pair virial xx, yy (owned + ghosts)
+  double **virial_;     // own per-atom pair virial xx, yy (owned + ghosts), 'stress own'
   int nmax_virial_;
   int ntypes_;          // contact parameters per type pair, (ntypes_+1)^2, row-major
   double *kn_, *gamman_, *gammat_, *xmu_;
@@ -76,9 +76,9 @@ class FixPlateFriction : public Fix {
   const char *keyword_value(int narg, char **arg, int iarg, int &given);
   double parse_number(const char *key, const char *value);
   double parse_nonnegative(const char *key, const char *value);
-  double **refresh_stress();
-  double **pair_virial_direct();
-  void apply(double dt_kick, double **s);
+  heleshaw::StressSource refresh_stress();
+  bool pair_virial_direct();
+  void apply(double dt_kick, const heleshaw::StressSource &s);
   void init_own_virial();
   void read_pair_property(const char *name, double *table);
   void compute_own_virial();

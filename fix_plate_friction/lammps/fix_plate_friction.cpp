@@ -109,7 +109,7 @@ double FixPlateFriction::parse_nonnegative(const char *key, const char *value)
 
 FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
     Fix(lmp, narg, arg), gravity_given_(0), every_(1), id_stress_(nullptr), own_stress_(0),
-    stress_(nullptr), peratom_(nullptr), totals_reduced_(0), virial_(nullptr), nmax_virial_(0)
+    stress_(nullptr), peratom_(nullptr), totals_reduced_(0)
 {
   char msg[512];
   law_.gamma = law_.lambda = law_.gap = -1.0;
@@ -210,7 +210,6 @@ FixPlateFriction::~FixPlateFriction()
 {
   atom->delete_callback(id, Atom::GROW);
   memory->destroy(peratom_);
-  memory->destroy(virial_);
   if (own_stress_ && id_stress_ && modify->find_compute(id_stress_) >= 0)
     modify->delete_compute(id_stress_);
   delete[] id_stress_;
@@ -275,7 +274,7 @@ void FixPlateFriction::init()
 
 /* ---------------------------------------------------------------------- */
 
-double **FixPlateFriction::refresh_stress()
+heleshaw::StressSource FixPlateFriction::refresh_stress()
 {
   // LAMMPS's protocol for a compute that a fix invokes (as fix ave/atom does): clear
   // the computes' invoked flags, invoke it unless invoked already, then ask for the
@@ -285,9 +284,9 @@ double **FixPlateFriction::refresh_stress()
   // with a fresh stress (keyword every).
   bigint next = update->ntimestep + 1;
   if (next % every_) next += every_ - next % every_;
-  if (double **s = pair_virial_direct()) {
+  if (pair_virial_direct()) {
     stress_->addstep(next);         // the pair style tallies again on that step
-    return s;
+    return heleshaw::pair_virial_rows(force->pair->vatom, -force->nktv2p);
   }
   modify->clearstep_compute();
   if (!(stress_->invoked_flag & Compute::INVOKED_PERATOM)) {
@@ -295,31 +294,24 @@ double **FixPlateFriction::refresh_stress()
     stress_->invoked_flag |= Compute::INVOKED_PERATOM;
   }
   modify->addstep_compute(next);
-  return stress_->array_atom;
+  return heleshaw::stress_rows(stress_->array_atom, stress_->size_peratom_cols);
 }
 
 /* ----------------------------------------------------------------------
    As in the LIGGGHTS fix: the fix's own compute stress/atom (group all, NULL
    pair) with newton off gives the owned atoms the pair style's per-atom virial
    tally times -nktv2p (cleared columns, + vatom, no reverse communication, the
-   scaling); xx and yy are read from Pair::vatom directly with the same
-   operations (the same bits), which skips the compute's passes over six columns
-   of every atom. Anything else goes through the compute. NULL: not taken.
+   scaling); the loop reads xx and yy from Pair::vatom directly with the same
+   operations (the same bits; heleshaw::pair_virial_rows), which skips the
+   compute's passes over six columns of every atom and any copy. Anything else
+   goes through the compute. Whether it is taken.
 ------------------------------------------------------------------------- */
 
-double **FixPlateFriction::pair_virial_direct()
+bool FixPlateFriction::pair_virial_direct()
 {
   Pair *pair = force->pair;
-  if (!own_stress_ || force->newton || !pair || !pair->compute_flag || !pair->vatom) return nullptr;
-  if (update->vflag_atom != update->ntimestep || !pair->vflag_atom) return nullptr;
-  const int nlocal = atom->nlocal;
-  if (atom->nmax > nmax_virial_) {
-    memory->destroy(virial_);
-    nmax_virial_ = atom->nmax;
-    memory->create(virial_, nmax_virial_, 2, "plate_friction:virial");
-  }
-  heleshaw::pair_virial_xx_yy(pair->vatom, -force->nktv2p, nlocal, virial_);
-  return virial_;
+  if (!own_stress_ || force->newton || !pair || !pair->compute_flag || !pair->vatom) return false;
+  return update->vflag_atom == update->ntimestep && pair->vflag_atom;
 }
 
 /* ---------------------------------------------------------------------- */
@@ -333,19 +325,20 @@ void FixPlateFriction::setup(int /*vflag*/)
 
 void FixPlateFriction::post_force(int /*vflag*/)
 {
-  apply(update->dt, update->ntimestep % every_ == 0 ? refresh_stress() : nullptr);
+  apply(update->dt, update->ntimestep % every_ == 0 ? refresh_stress() : heleshaw::no_fresh_stress());
 }
 
 /* ----------------------------------------------------------------------
-   s: per-atom pair stress x volume from the compute stress/atom, NULL between
-   refreshes (keyword every): see heleshaw::plate_friction_apply
+   s: where the per-atom pair stress x volume comes from (the pair style's vatom or
+   the compute stress/atom), none between refreshes (keyword every): see
+   heleshaw::StressSource
 ------------------------------------------------------------------------- */
 
-void FixPlateFriction::apply(double dt_kick, double **s)
+void FixPlateFriction::apply(double dt_kick, const heleshaw::StressSource &s)
 {
   totals_reduced_ = 0;
   heleshaw::plate_friction_apply(atom->v, atom->f, atom->radius, atom->rmass, atom->mask, groupbit,
-                                 atom->nlocal, s, peratom_, law_, dt_kick, totals_);
+                                 atom->nlocal, s, peratom_, law_, dt_kick);
 }
 
 /* ---------------------------------------------------------------------- */
@@ -358,6 +351,8 @@ double FixPlateFriction::compute_scalar()
 double FixPlateFriction::compute_vector(int n)
 {
   if (!totals_reduced_) {
+    // the sums of the last step, from its per-atom output (not paid for on every step)
+    heleshaw::plate_friction_totals(peratom_, atom->mask, groupbit, atom->nlocal, totals_);
     MPI_Allreduce(totals_, totals_all_, NTOTALS, MPI_DOUBLE, MPI_SUM, world);
     totals_reduced_ = 1;
   }

@@ -69,12 +69,10 @@ class FixPlateFriction : public Fix {
   const char *keyword_value(int narg, char **arg, int iarg, int &given);
   double parse_number(const char *key, const char *value);
   double parse_nonnegative(const char *key, const char *value);
-  double **refresh_stress();
-  double **pair_virial_direct();
-  void apply(double dt_kick, double **s);
+  heleshaw::StressSource refresh_stress();
+  bool pair_virial_direct();
+  void apply(double dt_kick, const heleshaw::StressSource &s);
 
-  double **virial_;     // xx, yy of Pair::vatom times -nktv2p (pair_virial_direct)
-  int nmax_virial_;
 };
 
 }    // namespace LAMMPS_NS
