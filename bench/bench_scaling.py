@@ -9,7 +9,8 @@ configurations interleaved ``--repeats`` times (best of each taken: the machine 
 The overpressure scales with the radius (2 kPa x r_out / 0.225 m: the same mean gradient), the
 valve opens at once (``relax_s = 0``), so every size runs the same physics for the same steps.
 
-Prints, per size and rank count: N, wall time per simulated second, its breakdown (DEM,
+Prints, per size and rank count: N, wall time per simulated second of the coupled intervals
+(from the valve's opening; the start, paid once per run, is printed beside), its breakdown (DEM,
 deposition + sums, pressure (the wait for it when it runs beside the DEM), drag), peak resident memory per rank, and then the speed-up
 of 2 ranks over 1 and the exponent of N fitted to the wall time per simulated second
 (least squares on log-log, all sizes, and the two largest). Targets of issue 11: 2 ranks at
@@ -56,11 +57,16 @@ def child(case_dir: str, steps: int, sets: list[str]) -> None:
     tmp = Path(comm.bcast(tempfile.mkdtemp() if comm.rank == 0 else None, root=0))
     comm.Barrier()
     t0 = time.perf_counter()
-    res = InjectionRun(case, packing, tmp, comm=comm, pressure="auto", observer=None).run(n_steps=steps)
-    wall = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+    run = InjectionRun(case, packing, tmp, comm=comm, pressure="auto", observer=None)
+    res = run.run(n_steps=steps)
+    t1 = time.perf_counter()
+    wall = comm.allreduce(t1 - t0, op=MPI.MAX)
+    # the coupled intervals alone (from the valve's opening, InjectionRun.t_wall0, to the end):
+    # what a longer run pays per simulated second; the start (engine, packing, lists) is paid once
+    loop = comm.allreduce(t1 - run.t_wall0, op=MPI.MAX)
     rss_kib = comm.gather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, root=0)
     if comm.rank == 0:
-        print("RESULT " + json.dumps({"n": len(packing.x_m), "ranks": comm.size, "wall_s": wall,
+        print("RESULT " + json.dumps({"n": len(packing.x_m), "ranks": comm.size, "wall_s": wall, "loop_s": loop,
                                       "sim_s": steps * case.numerics.dt_s, "timers": res.timers.as_dict(),
                                       "peak_rss_mib": [k / 1024.0 for k in rss_kib]}), flush=True)
 
@@ -129,26 +135,35 @@ def main() -> None:
                 out = subprocess.run(cmd, env=env, capture_output=True, text=True)
                 lines = [ln for ln in out.stdout.splitlines() if ln.startswith("RESULT ")]
                 if out.returncode or not lines:
+                    # the child's own last line, not mpirun's frame of dashes around its notice
+                    said = [ln for ln in (out.stderr + out.stdout).splitlines()
+                            if ln.strip() and not set(ln.strip()) <= {"-"} and "mpirun" not in ln
+                            and "Primary job" not in ln and "Process name" not in ln]
                     sys.exit(f"r_out {r} m on {k} rank(s) failed (exit {out.returncode}): "
-                             f"{(out.stderr or out.stdout).strip().splitlines()[-1:]}")
+                             f"{next((ln for ln in said if 'Error' in ln or 'error' in ln), said[-1] if said else '')}")
                 res = json.loads(lines[-1][7:])
-                print(f"r_out {r} m, {k} rank(s): {res['wall_s']:.1f} s for {res['sim_s'] * 1e3:.1f} ms", flush=True)
-                if (r, k) not in best or res["wall_s"] < best[(r, k)]["wall_s"]:
+                print(f"r_out {r} m, {k} rank(s): {res['wall_s']:.1f} s for {res['sim_s'] * 1e3:.1f} ms "
+                      f"({res['loop_s']:.1f} s of them the coupled intervals)", flush=True)
+                if (r, k) not in best or res["loop_s"] < best[(r, k)]["loop_s"]:
                     best[(r, k)] = res
 
     print(f"\n{'r_out m':>8}{'grains':>9}{'ranks':>6}{'h per sim s':>12}{'dem':>7}{'deposit':>8}"
-          f"{'press':>7}{'drag':>6}{'peak MiB/rank':>15}")
+          f"{'press':>7}{'drag':>6}{'start s':>8}{'peak MiB/rank':>15}")
     for (r, k), res in sorted(best.items()):
-        per = res["wall_s"] / res["sim_s"] / 3600.0
+        per = res["loop_s"] / res["sim_s"] / 3600.0
         t = res["timers"]
-        frac = {key: t.get(key, 0.0) / res["wall_s"] for key in ("dem_s", "deposit_s", "pressure_s", "drag_s")}
+        frac = {key: t.get(key, 0.0) / res["loop_s"] for key in ("dem_s", "deposit_s", "pressure_s", "drag_s")}
         print(f"{r:>8.3f}{res['n']:>9d}{k:>6d}{per:>12.3f}{frac['dem_s']:>7.2f}{frac['deposit_s']:>8.2f}"
-              f"{frac['pressure_s']:>7.2f}{frac['drag_s']:>6.2f}{max(res['peak_rss_mib']):>15.0f}")
+              f"{frac['pressure_s']:>7.2f}{frac['drag_s']:>6.2f}{res['wall_s'] - res['loop_s']:>8.1f}"
+              f"{max(res['peak_rss_mib']):>15.0f}")
+    print("(h per sim s and the fractions: of the coupled intervals; start s: engine, packing and the "
+          "first lists, paid once per run)")
     for r in args.radii:
         if (r, 1) in best and (r, 2) in best:
-            print(f"speed-up 2 ranks / 1 rank at r_out {r} m: {best[(r, 1)]['wall_s'] / best[(r, 2)]['wall_s']:.2f}x")
+            print(f"speed-up 2 ranks / 1 rank at r_out {r} m: {best[(r, 1)]['loop_s'] / best[(r, 2)]['loop_s']:.2f}x "
+                  f"(start included: {best[(r, 1)]['wall_s'] / best[(r, 2)]['wall_s']:.2f}x)")
     for k in args.ranks:
-        pts = [(best[(r, k)]["n"], best[(r, k)]["wall_s"] / best[(r, k)]["sim_s"]) for r in args.radii if (r, k) in best]
+        pts = [(best[(r, k)]["n"], best[(r, k)]["loop_s"] / best[(r, k)]["sim_s"]) for r in args.radii if (r, k) in best]
         if len(pts) >= 2:
             ns, ts = zip(*pts)
             tail = fit_exponent(list(ns[-2:]), list(ts[-2:]))

@@ -189,8 +189,12 @@ class NumericsParams:
         interval), so that the compaction overpressure is switched off; gas mass is then not
         conserved (gas_excess_m3 grows) and the run says so in its summary.
     overlap_pressure : solve the pressure of an interval on a second thread while LIGGGHTS
-        runs it, the drag lagging the pressure by one interval (coupling/run/gas.py).
-    solver_rank_share : under ``mpirun -np 2`` with the overlapped solve, the grains of rank 0
+        runs it, the drag lagging the pressure by one interval (coupling/run/gas.py). With no
+        core to spare (as many ranks as CPUs on a node) the same pressure is solved in turn,
+        with the same numbers: the thread would slow the rank whose core it shares.
+    solver_rank_share : under ``mpirun -np 2`` with the overlapped solve on a second thread
+        (only when the node has a core more than the ranks: otherwise it is solved in turn,
+        coupling/run/gas.py), the grains of rank 0
         (whose second thread also solves the pressure) as a fraction of rank 1's: the
         simulation box is padded on one side so that LIGGGHTS's even split of it cuts the
         layer there (rank 0 takes the low-x side), and the two ranks wait less for each other

@@ -12,7 +12,8 @@ grains).
 ``SyncPressure``: the drag of interval k uses P(t_k). ``OverlappedPressure``: rank 0 solves
 P(t_k) on a second thread while LIGGGHTS runs interval k (LIGGGHTS runs in C without the GIL,
 so the two use two cores), and the drag of interval k uses P(t_{k-1}): the drag lags the
-pressure by one interval. Both are used as
+pressure by one interval. Without a spare core it solves the same P(t_k) in turn, with the
+same numbers. Both are used as
 
     P = stepper.first(fields_0, interval_0)          # once, before the first interval
     stepper.launch(fields_k, interval_k)             # as interval k starts
@@ -23,6 +24,7 @@ and both hand every rank the same pressure (broadcast from rank 0).
 
 from __future__ import annotations
 
+import os
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -116,27 +118,77 @@ class SyncPressure:
         pass
 
 
+def free_thread_affinity() -> None:
+    """Let the calling thread run on every CPU of the machine (Linux: the affinity mask is per
+    thread). ``mpirun`` binds each rank, and so every thread it starts, to one core: the
+    solve overlapped with the DEM then shares that core with LIGGGHTS and overlaps nothing
+    (measured at full scale, ``mpirun -np 1``: the DEM took 29.9 s instead of 21.0 s for the
+    7 s of solves of 2000 steps, slower than solving in turn). Unbound, the solver thread
+    goes to the core the rank does not use, or, with as many ranks as cores, shares the
+    cores with all of them instead of with rank 0 alone. Without the call (another OS) or
+    when the CPUs cannot be widened (a cpuset), nothing changes."""
+    try:
+        os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+    except (AttributeError, OSError, ValueError):
+        pass
+
+
+def spare_core(comm) -> bool:
+    """Whether this node has a core that no rank runs LIGGGHTS on: more CPUs than ranks on
+    the node (``os.cpu_count``: ``mpirun``'s binding of each rank to one core hides the
+    others from ``sched_getaffinity``). The same answer on every rank."""
+    from mpi4py import MPI
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    try:
+        ranks_here = node.Get_size()
+    finally:
+        node.Free()
+    return comm.allreduce(1 if ranks_here < (os.cpu_count() or 1) else 0, op=MPI.MIN) == 1
+
+
 class OverlappedPressure(SyncPressure):
     """P(t_k) solved on a second thread of rank 0 while LIGGGHTS runs interval k+1, whose drag
-    therefore uses P(t_{k-1}... t_k): the drag lags the pressure by one interval."""
+    therefore uses P(t_{k-1}... t_k): the drag lags the pressure by one interval.
 
-    def __init__(self, solver, comm, timers, gas: GasBudget | None = None, solid_motion: bool = True):
+    ``thread``: solve on the second thread (None: when the node has a spare core, see
+    ``spare_core``), or False: solve the same P(t_k) from the same fields in the run's own
+    thread as interval k+1 starts, the other ranks waiting. Both give the same numbers to the
+    bit (the solve's inputs and the moment its result is used are the same); the thread only
+    pays when a core is free for it. With as many ranks as cores (``mpirun -np 2`` here) the
+    thread shares a core with LIGGGHTS, and every rank waits, step by step, for the one it
+    slows: measured at full scale, 2000 steps, 2 ranks, 21.3-22.1 s with the thread against
+    18.7-18.9 s solving in turn (the DEM 18.3-19.2 s against 10.1-10.3 s)."""
+
+    def __init__(self, solver, comm, timers, gas: GasBudget | None = None, solid_motion: bool = True,
+                 thread: bool | None = None):
         super().__init__(solver, comm, timers, gas, solid_motion)
-        self.executor = ThreadPoolExecutor(max_workers=1) if solver is not None else None
+        self.threaded = spare_core(comm) if thread is None else bool(thread)
+        self.executor = (ThreadPoolExecutor(max_workers=1, thread_name_prefix="heleshaw-pressure",
+                                            initializer=free_thread_affinity)
+                         if solver is not None and self.threaded else None)
         self.pending: Future | None = None
 
     def launch(self, fields: GridFields, interval_s: float) -> None:
         # P(t_k) from P(t_{k-1}) over the interval that just ended (its porosity change over
         # its own length), on the other core while LIGGGHTS runs this interval (ctypes
         # releases the GIL); the drag of the next interval uses it
-        if self.prev is not None and self.executor is not None:
+        if self.prev is not None and self.solver is not None:
             old, dt = self.prev
-            self.pending = self.executor.submit(gas_step, self.solver, self.pressure, fields, old, dt,
-                                                self.solid_motion)
+            if self.executor is not None:
+                self.pending = self.executor.submit(gas_step, self.solver, self.pressure, fields, old, dt,
+                                                    self.solid_motion)
+            else:                         # no spare core: the same solve, in this thread; its
+                tc = time.perf_counter()  # result (or error) is taken at collect(), as the thread's
+                self.pending = Future()
+                try:
+                    self.pending.set_result(gas_step(self.solver, self.pressure, fields, old, dt, self.solid_motion))
+                except Exception as exc:  # noqa: BLE001 -- re-raised by collect(), on rank 0
+                    self.pending.set_exception(exc)
+                self.timers.pressure_s += time.perf_counter() - tc
         self.prev = (fields, interval_s)
 
     def collect(self, fields: GridFields) -> np.ndarray:
-        if self.pending is not None:      # P(t_{k-1}), solved while LIGGGHTS ran the last interval
+        if self.pending is not None:      # P(t_{k-1}), solved while (or before) LIGGGHTS ran the last interval
             tc = time.perf_counter()
             self.pressure = self.gas.record(*self.pending.result())
             self.pending = None

@@ -54,7 +54,7 @@ from coupling.io import write_text_atomic
 from coupling.pressure import PressureSolver
 from coupling.run.case import Case, contact_time_s
 from coupling.run.filling import FROZEN_TYPE, fill_commands, wall_grains
-from coupling.run.gas import GasBudget, GridFields, OverlappedPressure, SyncPressure
+from coupling.run.gas import GasBudget, GridFields, OverlappedPressure, SyncPressure, spare_core
 from coupling.run.observe import MOVING_SPEED_M_S, SETTLED_MOVING_FRACTION, RunObserver
 
 #: the engines' script that sets the layer up (liggghts_inputs/ or lammps_inputs/)
@@ -80,7 +80,8 @@ class Timers:
     deposit_s: float = 0.0
     pressure_s: float = 0.0
     drag_s: float = 0.0
-    output_s: float = 0.0
+    output_s: float = 0.0        # snapshots: gather, measures, row (the files: a background thread)
+    checkpoint_s: float = 0.0    # checkpoints: gather, save, the engine reopened on them
     intervals: int = 0
 
     def as_dict(self) -> dict[str, float]:
@@ -204,7 +205,8 @@ class InjectionRun:
         nm = self.case.numerics
         half = self.case.cell.r_out_m + 4 * float(self.r0.max()) + 4 * nm.cell_size_m
         share = nm.solver_rank_share
-        if self.comm.Get_size() != 2 or share >= 1.0 or not nm.overlap_pressure or self.r0.size < 2:
+        if (self.comm.Get_size() != 2 or share >= 1.0 or not nm.overlap_pressure or self.r0.size < 2
+                or not spare_core(self.comm)):       # solved in turn: both ranks wait for it alike
             return (-half, half, -half, half)
         x_cut = float(np.quantile(self.x0, share / (1.0 + share)))      # rank 0: x < x_cut
         return (min(-half, 2.0 * x_cut - half), max(half, 2.0 * x_cut + half), -half, half)
@@ -536,7 +538,8 @@ class InjectionRun:
             self.timers.intervals = k
             summary = None
             if obs is not None:
-                summary = obs.finish(self, time.perf_counter() - self.t_wall0, {**info, "end_reason": end_reason})
+                summary = obs.finish(self, time.perf_counter() - self.t_wall0,
+                                     {**info, "end_reason": end_reason, "pressure_solve": self._solve_mode()})
             n_now = self.lmp.natoms
             summary = self.comm.bcast(summary, root=0)
         finally:
@@ -551,6 +554,15 @@ class InjectionRun:
             raise NumericalError(f"grains not conserved: {n_now} in the cell + {self.n_removed} removed "
                                  f"!= {self.n_initial} at the start (lost atoms)")
         return RunResult(run_dir=self.run_dir, summary=summary or {}, timers=self.timers)
+
+    def _solve_mode(self) -> str | None:
+        """How the pressure was solved, for summary.json."""
+        gas = self.stepper
+        if gas is None:
+            return None
+        if isinstance(gas, OverlappedPressure):
+            return "overlapped, on a second thread" if gas.threaded else "overlapped, in turn (no spare core)"
+        return "synchronous"
 
     # --- checkpoints ----------------------------------------------------------------------
     def _checkpoint_due(self, t_s: float) -> bool:
@@ -583,7 +595,7 @@ class InjectionRun:
         if self.solver is not None:
             self.solver.forget_history()       # as the fresh solver of a resumed run
         self._reopen_from(grains, "restart.data", f"checkpoint at t = {step * self.case.numerics.dt_s:.6f} s")
-        self.timers.output_s += time.perf_counter() - to
+        self.timers.checkpoint_s += time.perf_counter() - to
 
     def _restore(self, ck: dict):
         """Continue from a loaded checkpoint: the engine on its grains, the counters, the gas,

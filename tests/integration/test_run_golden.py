@@ -27,8 +27,9 @@ from coupling.run.case import load_case  # noqa: E402
 
 REFERENCE = HERE / "data" / "golden_tiny.json"
 TINY = HERE / "cases" / "tiny"
-#: what differs from one run to the next on a shared machine
-WALL = {"wall_time_s", "wall_time_breakdown_s", "wall_s"}
+#: what differs from one run to the next on a shared machine (or from one machine to another:
+#: whether the overlapped solve has a spare core for its thread)
+WALL = {"wall_time_s", "wall_time_breakdown_s", "wall_s", "pressure_solve"}
 
 VARIANTS = {
     "overlapped": {"injection": {"overpressure_pa": 70.0, "duration_s": 0.01},
@@ -93,6 +94,23 @@ def test_run_matches_the_recorded_reference_to_the_last_digit(tmp_path, golden_p
     assert got["timeseries"].keys() == want["timeseries"].keys()
     for k in want["timeseries"]:
         assert _same(got["timeseries"][k], want["timeseries"][k]), k
+
+
+def test_overlapped_solve_in_turn_gives_the_threaded_numbers(tmp_path, golden_packing, monkeypatch):
+    """Without a spare core (``mpirun`` with as many ranks as cores) the overlapped stepper
+    solves the same P(t_k) in the run's own thread: the numbers of the threaded reference, to
+    the last digit; the summary says which way it solved."""
+    import coupling.run.gas as gas
+    monkeypatch.setattr(gas, "spare_core", lambda comm: False)
+    folder, packing = golden_packing
+    got = json.loads(json.dumps(record(folder, packing, "overlapped", tmp_path)))
+    want = json.loads(REFERENCE.read_text())["overlapped"]
+    for part in ("summary", "timeseries"):
+        assert got[part].keys() == want[part].keys()
+        for k in want[part]:
+            assert _same(got[part][k], want[part][k]), (part, k)
+    summary = json.loads((tmp_path / "overlapped" / "summary.json").read_text())
+    assert summary["pressure_solve"] == "overlapped, in turn (no spare core)"
 
 
 if __name__ == "__main__" and "--write" in sys.argv:
