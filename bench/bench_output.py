@@ -15,7 +15,9 @@ handling a snapshot, interleaved, and prints the time the run's thread spends pe
   split        as now: the writer thread also computes the solid-fraction measures
                (Measurer.measure_fraction: A_c, k, r_c, r_d, r_front); the run's thread
                measures only the empty structure (Measurer.measure_empty), which decides
-               whether the run stops (the same values, merged: coupling.measure.merge_values)
+               whether the run stops (the same values, merged: coupling.measure.merge_values),
+               since the seventh session on a window about the inlet that grows until the
+               cavity fits (regions.empty_region_grown: the same pixels)
 
 The background writes still cost CPU, on the other core (the DEM has one, the pressure
 solve the other, in a serial run with overlap_pressure). Divide by the DEM time per

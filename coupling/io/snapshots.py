@@ -182,8 +182,19 @@ def write_snapshot(run_dir: str | os.PathLike, index: int, **arrays: Any) -> Pat
     path = snapshot_path(run_dir, index)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
-            np.savez_compressed(f, **data)
+            _savez_fast(f, data)
     return path
+
+
+def _savez_fast(f, data: dict[str, Any]) -> None:
+    """What np.savez_compressed writes (a zip of .npy members, deflated; np.load reads it),
+    at deflate level 1 instead of 6: a full-scale snapshot 0.67 s instead of 1.09 s, 11.40
+    instead of 11.32 MB (the float arrays hardly compress at any level). The writer thread
+    that does this shares the cores with LIGGGHTS when the ranks fill them."""
+    with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1, allowZip64=True) as z:
+        for key, value in data.items():
+            with z.open(key + ".npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
 def read_snapshot(path: str | os.PathLike) -> Snapshot:

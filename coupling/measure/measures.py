@@ -115,8 +115,8 @@ class Measurer:
         eg = self.empty_grid
         er = eg.radius()
         self.annulus_e = (er >= self.r_in_m) & (er <= self.r_out_m)
-        empty0, _ = regions.empty_region(eg, disc_blocked(eg, x0, y0, r0, p.empty_probe_radius_m),
-                                         p.empty_probe_radius_m)
+        self._half_px = 0          # the empty region's window (regions.empty_region_grown)
+        empty0, _ = self._empty_region(x0, y0, r0)
         self.A_i0_m2 = float(np.count_nonzero(empty0 & self.annulus_e)) * eg.cell_area_m2
 
     @staticmethod
@@ -184,6 +184,14 @@ class Measurer:
                             f"initial state's ({self.r_in_m}, {self.r_out_m})")
         return check_grains(_get(snap, "x_m"), _get(snap, "y_m"), _get(snap, "r_m"), what="snapshot")
 
+    def _empty_region(self, x: np.ndarray, y: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, bool]:
+        """regions.empty_region of these grains on the empty raster, on a window that starts as
+        large as the last snapshot's needed (cavities grow; the pixels are the same anyway)."""
+        eg, probe = self.empty_grid, self.params.empty_probe_radius_m
+        empty, breakthrough, self._half_px = regions.empty_region_grown(
+            eg, lambda window: disc_blocked(eg, x, y, r, probe, window=window), probe, self._half_px)
+        return empty, breakthrough
+
     def _empty_part(self, snap: Any) -> tuple[dict[str, Any], np.ndarray, CellGrid]:
         p = self.params
         r_out = self.r_out_m
@@ -193,8 +201,7 @@ class Measurer:
 
         # Empty region (A_i, r_i, r_min, r_max, breakthrough).
         eg = self.empty_grid
-        blocked = disc_blocked(eg, x, y, r, p.empty_probe_radius_m)
-        empty, breakthrough = regions.empty_region(eg, blocked, p.empty_probe_radius_m)
+        empty, breakthrough = self._empty_region(x, y, r)
         A_i = float(np.count_nonzero(empty & self.annulus_e)) * eg.cell_area_m2 - self.A_i0_m2
         r_min, r_max = regions.boundary_radii(eg, empty)
         if breakthrough:

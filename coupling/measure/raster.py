@@ -89,18 +89,27 @@ def disc_coverage(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike
     return disc_cell_areas(grid, x, y, r) / (grid.h_m * grid.h_m)
 
 
-def disc_blocked(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike, inflate_m: float) -> NDArray[np.bool_]:
+def disc_blocked(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike, inflate_m: float,
+                 window: tuple[int, int, int, int] | None = None) -> NDArray[np.bool_]:
     """Pixels whose centre lies within (r_m + inflate_m) of some grain centre (boolean, [j, i]).
 
     With ``inflate_m`` the probe radius, these are the pixels where a probe disc centred
     there would touch a grain: the complement is where the probe's centre may go.
+    ``window`` = (j0, j1, i0, i1): only the pixels [j0:j1, i0:i1] (the returned array has
+    that shape), from the grains whose reach meets them: the same pixels as the whole
+    raster's, at the cost of the grains near the window (regions.empty_region_grown).
     """
     x, y, r = check_grains(x_m, y_m, r_m)
     check_covered(grid, x, y, r)
     n, h = grid.n, grid.h_m
+    wj0, wj1, wi0, wi1 = (0, n, 0, n) if window is None else (int(v) for v in window)
     reach = r + float(inflate_m)
     i0, j0, K = _boxes(grid, x, y, reach)
-    out = np.zeros(n * n, dtype=bool)
+    if window is not None:
+        near = (i0 + K > wi0) & (i0 < wi1) & (j0 + K > wj0) & (j0 < wj1)
+        x, y, reach, i0, j0 = x[near], y[near], reach[near], i0[near], j0[near]
+    W = wi1 - wi0
+    out = np.zeros((wj1 - wj0) * W, dtype=bool)
     per = max(1, _CHUNK_PAIRS // (K * K))
     k = np.arange(K)
     for s in range(0, x.size, per):
@@ -109,9 +118,9 @@ def disc_blocked(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike,
         jj = j0[sl, None, None] + k[None, None, :]
         cx = grid.x0_m + (ii + 0.5) * h - x[sl, None, None]
         cy = grid.x0_m + (jj + 0.5) * h - y[sl, None, None]
-        hit = (cx * cx + cy * cy < (reach[sl, None, None]) ** 2) & (ii >= 0) & (ii < n) & (jj >= 0) & (jj < n)
-        out[(jj * n + ii)[hit]] = True
-    return out.reshape(n, n)
+        hit = (cx * cx + cy * cy < (reach[sl, None, None]) ** 2) & (ii >= wi0) & (ii < wi1) & (jj >= wj0) & (jj < wj1)
+        out[((jj - wj0) * W + (ii - wi0))[hit]] = True
+    return out.reshape(wj1 - wj0, W)
 
 
 def smoothed_fraction(grid: CellGrid, fraction: NDArray[np.float64], support: NDArray[np.bool_],

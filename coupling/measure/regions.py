@@ -8,6 +8,8 @@ than h (a half-pixel "correction" measurably overshoots; see docs/measures.md).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy import ndimage
 
@@ -87,6 +89,46 @@ def empty_region(grid: CellGrid, blocked: np.ndarray, probe_radius_m: float) -> 
     empty = dilate(reach, disk_footprint(probe_radius_m / grid.h_m))
     empty |= r < grid.r_in_m
     return empty, breakthrough
+
+
+def empty_region_grown(grid: CellGrid, blocked_in: Callable[[tuple[int, int, int, int] | None], np.ndarray],
+                       probe_radius_m: float, half_px: int
+                       ) -> tuple[np.ndarray, bool, int]:
+    """``empty_region(grid, blocked_in(None), probe_radius_m)``, the same pixels, found on a
+    square window about the axis that grows until the probe centres reachable from the inlet
+    do not touch its border: a snapshot then costs what its cavity covers, not the whole
+    cell (the whole-raster grain stamping and labelling were most of a full-scale snapshot's
+    measuring time on the run's thread, issue 11).
+
+    ``blocked_in(window)``: raster.disc_blocked on the window (j0, j1, i0, i1), or on the
+    whole raster for None. ``half_px``: the window's first half width [pixels] (at least
+    the inlet's). Returns (empty, breakthrough, the half width that sufficed: the next
+    snapshot's start). Why it is exact: the component of the free pixels that holds the inlet
+    can leave the window only through a free pixel on its border that belongs to it, and a
+    window that meets the raster's edge has no border there.
+    """
+    n, h = grid.n, grid.h_m
+    R = grid.radius()
+    r_lim = grid.r_out_m - probe_radius_m
+    c = n // 2
+    half = max(int(half_px), int(np.ceil(grid.r_in_m / h)) + 2)
+    while True:
+        j0, j1, i0, i1 = max(0, c - half), min(n, c + half), max(0, c - half), min(n, c + half)
+        whole = (j0, j1, i0, i1) == (0, n, 0, n)
+        r = R[j0:j1, i0:i1]
+        free = ~blocked_in(None if whole else (j0, j1, i0, i1)) & (r <= r_lim)
+        reach = components_touching(free, r < grid.r_in_m)
+        leaves = ((j0 > 0 and reach[0, :].any()) or (j1 < n and reach[-1, :].any())
+                  or (i0 > 0 and reach[:, 0].any()) or (i1 < n and reach[:, -1].any()))
+        if whole or not leaves:
+            break
+        half *= 2
+    breakthrough = bool((reach & (r > r_lim - h)).any())
+    full = np.zeros((n, n), dtype=bool)
+    full[j0:j1, i0:i1] = reach
+    empty = dilate(full, disk_footprint(probe_radius_m / h))
+    empty |= R < grid.r_in_m
+    return empty, breakthrough, half
 
 
 def boundary_radii(grid: CellGrid, region: np.ndarray) -> tuple[float, float]:

@@ -22,6 +22,7 @@ from coupling.measure import MEASURE_UNITS, Measurer, summarize_series
 from coupling.measure.measures import merge_values
 from coupling.measure.series import run_measures
 from coupling.pressure import permeability_from_solid_fraction_2d
+from coupling.run.threads import free_thread_affinity
 
 #: Columns of timeseries.csv beyond the measures, with units.
 EXTRA_UNITS = {
@@ -147,7 +148,9 @@ class RunObserver:
 
     def _background(self) -> ThreadPoolExecutor:
         if self._writer is None:
-            self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="heleshaw-snapshots")
+            # on any core, as the pressure thread (mpirun binds the rank, and so this thread, to one)
+            self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="heleshaw-snapshots",
+                                              initializer=free_thread_affinity)
         return self._writer
 
     def _write_in_background(self, fn, *args) -> None:

@@ -246,3 +246,46 @@ def test_bad_input_errors(raw, measurer_raw):
         MeasureParams(compaction_rel=-0.1)
     with pytest.raises(UserError, match="unknown"):
         MeasureParams.from_mapping({"compaction": 0.02})
+
+
+# --- the empty region on a growing window: the whole raster's pixels ------------------------
+@pytest.mark.parametrize("shape", ["untouched", "hole", "finger", "channel", "pocket"])
+@pytest.mark.parametrize("start_half_px", [0, 40, 10_000])
+def test_grown_window_gives_the_whole_rasters_empty_region(raw, shape, start_half_px):
+    """regions.empty_region_grown (what the Measurer uses: a window about the axis that grows
+    until the inlet's free component stays inside it) gives the pixels of regions.empty_region
+    on the whole raster, for cavities small and large, a finger that crosses the first
+    windows, a channel to the rim (breakthrough), and a pocket at the rim that the inlet does
+    not reach; windows from the inlet's size to larger than the raster; and disc_blocked on a
+    window is the whole raster's blocked pixels there."""
+    from coupling.measure import regions
+    q = {"untouched": raw,
+         "hole": S.carve_hole(raw, 6e-3),
+         "finger": S.carve_finger(raw, hole_radius_m=5e-3, finger_length_m=30e-3, finger_half_width_m=1.5e-3,
+                                  angle_rad=2.3),
+         "channel": S.carve_channel(S.carve_hole(raw, 6e-3), r_out_m=R_OUT, half_width_m=1.5e-3, angle_rad=-2.0),
+         "pocket": S.rim_pocket(S.carve_hole(raw, 5e-3), r_out_m=R_OUT, depth_m=6e-3, half_angle_rad=0.3),
+         }[shape]
+    p = MeasureParams()
+    eg = Measurer(snap(raw)).empty_grid
+    probe = p.empty_probe_radius_m
+    blocked = disc_blocked(eg, q.x_m, q.y_m, q.r_m, probe)
+    want, want_bt = regions.empty_region(eg, blocked, probe)
+    calls = []
+
+    def blocked_in(window):
+        calls.append(window)
+        return disc_blocked(eg, q.x_m, q.y_m, q.r_m, probe, window=window)
+
+    got, got_bt, half = regions.empty_region_grown(eg, blocked_in, probe, start_half_px)
+    assert got_bt == want_bt and np.array_equal(got, want)
+    assert want_bt == (shape == "channel")
+    for w in calls:
+        if w is not None:
+            j0, j1, i0, i1 = w
+            assert np.array_equal(disc_blocked(eg, q.x_m, q.y_m, q.r_m, probe, window=w), blocked[j0:j1, i0:i1])
+    # small cavities stay in a window smaller than the raster; the channel needs all of it
+    if shape in ("untouched", "hole") and start_half_px < eg.n // 2:
+        assert calls[-1] is not None and half < eg.n // 2
+    if shape == "channel":
+        assert calls[-1] is None or (calls[-1][1] - calls[-1][0]) >= 2 * R_OUT / eg.h_m
