@@ -147,6 +147,8 @@ class InjectionRun:
         self.gas = GasBudget()
         self.total_steps = int(round(case.injection.duration_s / nm.dt_s))
         self.snap_steps = max(1, int(round(case.output.snapshot_every_s / nm.dt_s)))
+        # collective (every rank, once): _box_m() is also called on rank 0 alone
+        self._spare_core = spare_core(self.comm)
         self.packing_folder = getattr(packing, "folder", None)
         self.packing_summary = dict(getattr(packing, "summary", {}) or {})
         self._write_start_data()
@@ -157,7 +159,8 @@ class InjectionRun:
         self.solver = (PressureSolver(self.grid, case.gas_params(), case.solver)
                        if pressure is not None and self.rank == 0 else None)
         stepper = {"sync": SyncPressure, "overlapped": OverlappedPressure}.get(pressure)
-        self.stepper = (stepper(self.solver, self.comm, self.timers, self.gas, nm.gas_sees_solid_motion)
+        self.stepper = (stepper(self.solver, self.comm, self.timers, self.gas, nm.gas_sees_solid_motion,
+                                **({"thread": self._spare_core} if stepper is OverlappedPressure else {}))
                         if stepper else None)
         self.observer = (RunObserver(case, self.run_dir, self.grid, progress_total_s=self.total_steps * nm.dt_s,
                                      rank=self.rank) if observer == _AUTO else observer)
@@ -207,7 +210,7 @@ class InjectionRun:
         half = self.case.cell.r_out_m + 4 * float(self.r0.max()) + 4 * nm.cell_size_m
         share = nm.solver_rank_share
         if (self.comm.Get_size() != 2 or share >= 1.0 or not nm.overlap_pressure or self.r0.size < 2
-                or not spare_core(self.comm)):       # solved in turn: both ranks wait for it alike
+                or not self._spare_core):           # solved in turn: both ranks wait for it alike
             return (-half, half, -half, half)
         x_cut = float(np.quantile(self.x0, share / (1.0 + share)))      # rank 0: x < x_cut
         return (min(-half, 2.0 * x_cut - half), max(half, 2.0 * x_cut + half), -half, half)

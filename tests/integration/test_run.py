@@ -198,7 +198,9 @@ def test_killed_run_is_marked_incomplete_and_its_files_are_readable(tmp_path, ti
 @pytest.mark.parametrize("name, share", [("liggghts", 1.0), ("lammps", 1.0), ("liggghts", 0.5)])
 def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing, name, share):
     """The serial LIGGGHTS run against 2 ranks of either engine (mpirun: a process of its own);
-    with ``solver_rank_share`` 0.5 rank 0 takes a third of the grains (a box padded at low x)."""
+    with ``solver_rank_share`` 0.5 rank 0 takes a third of the grains (a box padded at low x)
+    when the node has a core more than the ranks for the solve's thread; on a 2-core node the
+    pressure is solved in turn and the box is not padded."""
     folder, packing = tiny_packing
     one, _, case = run_case(tmp_path / "one", tiny_packing, injection={"overpressure_pa": 70.0,
                                                                        "duration_s": 0.01})
@@ -224,7 +226,11 @@ def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing, name, 
     assert two["n_grains_final"] + two["n_grains_removed"] == two["n_grains_initial"]
     box = [ln.split()[:2] for ln in (out / "initial.data").read_text().splitlines() if ln.endswith("xlo xhi")][0]
     xlo, xhi = float(box[0]), float(box[1])
-    if share < 1.0:     # the even cut of the box lies where a third of the grains are on its left
+    # the solve runs on a thread beside the ranks only with a core to spare (coupling/run/threads.py);
+    # only then does rank 0 take fewer grains
+    spare = (os.cpu_count() or 1) > 2
+    assert two["pressure_solve"] == ("overlapped, on a second thread" if spare else "overlapped, in turn (no spare core)")
+    if share < 1.0 and spare:     # the even cut of the box lies where a third of the grains are on its left
         x_cut = 0.5 * (xlo + xhi)
         assert np.mean(packing.x_m < x_cut) == pytest.approx(1 / 3, abs=0.01)
     else:

@@ -100,8 +100,8 @@ def test_overlapped_solve_in_turn_gives_the_threaded_numbers(tmp_path, golden_pa
     """Without a spare core (``mpirun`` with as many ranks as cores) the overlapped stepper
     solves the same P(t_k) in the run's own thread: the numbers of the threaded reference, to
     the last digit; the summary says which way it solved."""
-    import coupling.run.gas as gas
-    monkeypatch.setattr(gas, "spare_core", lambda comm: False)
+    import coupling.run.injection as injection
+    monkeypatch.setattr(injection, "spare_core", lambda comm: False)
     folder, packing = golden_packing
     got = json.loads(json.dumps(record(folder, packing, "overlapped", tmp_path)))
     want = json.loads(REFERENCE.read_text())["overlapped"]
