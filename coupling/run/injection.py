@@ -55,8 +55,8 @@ from coupling.pressure import PressureSolver
 from coupling.run.case import Case, contact_time_s
 from coupling.run.filling import FROZEN_TYPE, fill_commands, wall_grains
 from coupling.run.gas import GasBudget, GridFields, OverlappedPressure, SyncPressure
-from coupling.run.threads import spare_core
 from coupling.run.observe import MOVING_SPEED_M_S, SETTLED_MOVING_FRACTION, RunObserver
+from coupling.run.threads import spare_core
 
 #: the engines' script that sets the layer up (liggghts_inputs/ or lammps_inputs/)
 LAYER_SCRIPT_NAME = "hele_shaw_layer.in"

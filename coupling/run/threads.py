@@ -12,12 +12,13 @@ import os
 def free_thread_affinity() -> None:
     """Let the calling thread run on every CPU of the machine (Linux: the affinity mask is per
     thread). ``mpirun`` binds each rank, and so every thread it starts, to one core: the
-    solve overlapped with the DEM then shares that core with LIGGGHTS and overlaps nothing
+    solve overlapped with the DEM then shared that core with LIGGGHTS and overlapped nothing
     (measured at full scale, ``mpirun -np 1``: the DEM took 29.9 s instead of 21.0 s for the
-    7 s of solves of 2000 steps, slower than solving in turn). Unbound, the solver thread
-    goes to the core the rank does not use, or, with as many ranks as cores, shares the
-    cores with all of them instead of with rank 0 alone. Without the call (another OS) or
-    when the CPUs cannot be widened (a cpuset), nothing changes."""
+    7 s of solves of 2000 steps, slower than solving in turn). Unbound, a helper thread goes
+    to a core no rank uses; with as many ranks as cores (where the solve is done in turn,
+    spare_core) the snapshot writer shares the cores with all ranks instead of with rank 0
+    alone. Without the call (another OS) or when the CPUs cannot be widened (a cpuset),
+    nothing changes."""
     try:
         os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
     except (AttributeError, OSError, ValueError):
