@@ -10,10 +10,12 @@
    update) is in the header comment of fix_plate_friction.cpp and in
    doc/fix_plate_friction.txt.
 
-   The operations of plate_friction_apply() are, in the same order, those of
-   the loop that FixPlateFriction::apply() of the LIGGGHTS fix had before it
-   was moved here: the coupled LIGGGHTS runs stay the same to the last bit
-   (tests/integration/test_run_golden.py). Change them only with that test.
+   The operations of friction_one() are, in the same order, those of the loop
+   that FixPlateFriction::apply() of the LIGGGHTS fix had before it was moved
+   here, and plate_friction_apply() (two atoms per packed operation) gives
+   its results to the bit: the coupled LIGGGHTS runs stay the same to the last
+   bit (tests/integration/test_run_golden.py, tests/unit/test_friction_law.py).
+   Change them only with those tests.
 ------------------------------------------------------------------------- */
 
 #ifndef HELESHAW_PLATE_FRICTION_LAW_H
@@ -248,10 +250,12 @@ inline void friction_one(int i, const FrictionArrays &a, int groupbit, const Pla
    Cost: the divider (square roots and divisions, 15-20 cycles each) and memory traffic.
    With SSE2 (every x86-64) two atoms share one packed square root of their |s| and one
    packed division for each of the two in friction_bound(), and two sliding atoms one
-   packed division per component of F_fric: IEEE division and square root are correctly rounded in each lane, and
-   every other operation is the same in the same order, so the result is that of the
-   one-atom loop (the fallback, and the tail) to the last bit
-   (tests/integration/test_run_golden.py, test_plate_friction.py). */
+   packed division per component of F_fric: IEEE division and square root are correctly
+   rounded in each lane, and every other operation is the same in the same order, so the
+   result is that of the one-atom loop (the fallback, and the tail) to the last bit
+   (tests/unit/test_friction_law.py; tests/integration/test_run_golden.py). In place the
+   loop is then bound by memory: two divisions fewer per pair (other bits) gave the same
+   ratio to plain LIGGGHTS (bench/bench_plate_friction.py). */
 inline void plate_friction_apply(double **v, double **f, const double *radius, const double *rmass,
                                  const int *mask, int groupbit, int nlocal, const StressSource &s,
                                  double **peratom, const PlateFrictionParams &p, double dt_kick)
