@@ -81,13 +81,8 @@ def empty_region(grid: CellGrid, blocked: np.ndarray, probe_radius_m: float) -> 
     a reachable probe centre lies in the outermost allowed pixel ring, i.e. the probe
     touches the rim.
     """
-    r = grid.radius()
-    r_lim = grid.r_out_m - probe_radius_m
-    free = ~blocked & (r <= r_lim)
-    reach = components_touching(free, r < grid.r_in_m)
-    breakthrough = bool((reach & (r > r_lim - grid.h_m)).any())
-    empty = dilate(reach, disk_footprint(probe_radius_m / grid.h_m))
-    empty |= r < grid.r_in_m
+    # the whole raster at once: empty_region_grown's first window already covers it
+    empty, breakthrough, _ = empty_region_grown(grid, lambda window: blocked, probe_radius_m, grid.n)
     return empty, breakthrough
 
 
