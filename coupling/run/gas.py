@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from coupling.run.threads import free_thread_affinity, spare_core
+from coupling.run.threads import free_thread_affinity
 
 
 class GridFields(NamedTuple):
@@ -123,9 +123,10 @@ class OverlappedPressure(SyncPressure):
     """P(t_k) solved on a second thread of rank 0 while LIGGGHTS runs interval k+1, whose drag
     therefore uses P(t_{k-1}... t_k): the drag lags the pressure by one interval.
 
-    ``thread``: solve on the second thread (None: when the node has a spare core, see
-    ``spare_core``), or False: solve the same P(t_k) from the same fields in the run's own
-    thread as interval k+1 starts, the other ranks waiting. Both give the same numbers to the
+    ``thread``: solve on the second thread (the run passes whether the node has a spare
+    core, coupling/run/threads.spare_core), or False: solve the same P(t_k) from the same
+    fields in the run's own thread as interval k+1 starts, the other ranks waiting. Both give
+    the same numbers to the
     bit (the solve's inputs and the moment its result is used are the same); the thread only
     pays when a core is free for it. With as many ranks as cores (``mpirun -np 2`` here) the
     thread shares a core with LIGGGHTS, and every rank waits, step by step, for the one it
@@ -133,9 +134,9 @@ class OverlappedPressure(SyncPressure):
     18.7-18.9 s solving in turn (the DEM 18.3-19.2 s against 10.1-10.3 s)."""
 
     def __init__(self, solver, comm, timers, gas: GasBudget | None = None, solid_motion: bool = True,
-                 thread: bool | None = None):
+                 thread: bool = True):
         super().__init__(solver, comm, timers, gas, solid_motion)
-        self.threaded = spare_core(comm) if thread is None else bool(thread)
+        self.threaded = bool(thread)
         self.executor = (ThreadPoolExecutor(max_workers=1, thread_name_prefix="heleshaw-pressure",
                                             initializer=free_thread_affinity)
                          if solver is not None and self.threaded else None)

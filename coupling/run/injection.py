@@ -158,10 +158,10 @@ class InjectionRun:
             raise ValueError(f"pressure must be 'auto', 'sync', 'overlapped' or None, not {pressure!r}")
         self.solver = (PressureSolver(self.grid, case.gas_params(), case.solver)
                        if pressure is not None and self.rank == 0 else None)
-        stepper = {"sync": SyncPressure, "overlapped": OverlappedPressure}.get(pressure)
-        self.stepper = (stepper(self.solver, self.comm, self.timers, self.gas, nm.gas_sees_solid_motion,
-                                **({"thread": self._spare_core} if stepper is OverlappedPressure else {}))
-                        if stepper else None)
+        gas_args = (self.solver, self.comm, self.timers, self.gas, nm.gas_sees_solid_motion)
+        self.stepper = (SyncPressure(*gas_args) if pressure == "sync"
+                        else OverlappedPressure(*gas_args, thread=self._spare_core) if pressure == "overlapped"
+                        else None)
         self.observer = (RunObserver(case, self.run_dir, self.grid, progress_total_s=self.total_steps * nm.dt_s,
                                      rank=self.rank) if observer == _AUTO else observer)
         self.lmp = None
