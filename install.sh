@@ -4,7 +4,9 @@
 #      (7 Jan 2022, the second engine) library + headers, Open MPI, a C++ compiler, make,
 #      Python venv support;
 #   2. a virtual environment .venv/ with the project and its Python dependencies
-#      (numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest);
+#      (numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest), and the pressure solver's
+#      C extension coupling/pressure/_gs (built in place by the editable install; needs gcc
+#      and python3-dev);
 #   3. the fix plugins fix_plate_friction/build/libheleshaw_fixes.so (LIGGGHTS) and
 #      libheleshaw_lammps_fixes.so (LAMMPS) (the editable install builds them; step 3
 #      rebuilds them when their sources changed since).
@@ -17,7 +19,7 @@ cd "$here"
 
 say() { printf '[install] %s\n' "$*"; }
 
-apt_packages=(liggghts libliggghts-dev lammps liblammps-dev libopenmpi-dev openmpi-bin g++ make python3 python3-venv python3-dev)
+apt_packages=(liggghts libliggghts-dev lammps liblammps-dev libopenmpi-dev openmpi-bin g++ gcc make python3 python3-venv python3-dev)
 
 # --- 1. system packages ---------------------------------------------------------------
 missing=()
@@ -53,7 +55,7 @@ if [ ! -x .venv/bin/python ]; then
   say "creating virtual environment .venv (with $($py --version 2>&1))"
   "$py" -m venv .venv
 fi
-if ! .venv/bin/python -c "import coupling, numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest" >/dev/null 2>&1 \
+if ! .venv/bin/python -c "import coupling, coupling.pressure._gs, numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest" >/dev/null 2>&1 \
    || [ pyproject.toml -nt .venv/.installed ] || [ setup.py -nt .venv/.installed ]; then
   say "installing the project and its Python dependencies into .venv"
   .venv/bin/python -m pip install -q --upgrade pip

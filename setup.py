@@ -1,4 +1,5 @@
-"""The one build step pyproject.toml cannot declare: compiling the fix plugin.
+"""The build steps pyproject.toml cannot declare: compiling the fix plugin, and the pressure
+solver's C extension coupling.pressure._gs (its Gauss-Seidel sweeps, coupling/pressure/_gs.c).
 
 The package data (pyproject.toml, ``[tool.setuptools.package-data]``) live in
 ``coupling/data/``: in a checkout its ``liggghts_inputs``, ``fix_plate_friction`` and
@@ -13,7 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from setuptools import Distribution, setup
+from setuptools import Distribution, Extension, setup
 from setuptools.command.build_py import build_py
 
 HERE = Path(__file__).resolve().parent
@@ -51,4 +52,7 @@ class PlatformDistribution(Distribution):
         return True
 
 
-setup(cmdclass={"build_py": BuildPyWithPlugin}, distclass=PlatformDistribution)
+# -O2 without -ffast-math: the sweeps' rounding is IEEE's, the same on every machine
+GS = Extension("coupling.pressure._gs", ["coupling/pressure/_gs.c"], extra_compile_args=["-O2", "-std=c99"])
+
+setup(cmdclass={"build_py": BuildPyWithPlugin}, distclass=PlatformDistribution, ext_modules=[GS])

@@ -10,6 +10,12 @@ time (1.53 s against 0.49 s for the three systems, with the BLAS threads pinned 
 coupling/__init__.py, the machine busy with two DEM runs). Besides, the Newton iteration stops
 CG as soon as a step changes the pressure by less than a fraction of tol_pa (in Pa, through
 the 1/(2P) of the Q = P^2 unknowns), which a residual-only CG cannot express.
+
+The V-cycle smooths with ``GaussSeidel`` (the C extension coupling/pressure/_gs.c) instead of
+pyamg's gauss_seidel: the same forward-then-backward symmetric pair, the finest level's rows
+visited in 4 interleaved blocks, the diagonal's inverse computed once per matrix. One sweep
+on the full-scale grid costs about one matrix-vector product instead of 2.6
+(bench/bench_solver_tolerance.py has the side-by-side figures).
 """
 
 from __future__ import annotations
@@ -24,7 +30,21 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     import scipy.sparse as sp
 
-__all__ = ["CGResult", "build_hierarchy", "norm", "pcg", "vcycle"]
+try:
+    from coupling.pressure import _gs
+except ImportError as exc:        # a checkout whose extension was never built
+    raise ImportError(
+        "coupling.pressure._gs (the pressure solver's C extension, coupling/pressure/_gs.c) is not built: "
+        "run 'pip install -e .' in the checkout (needs a C compiler and the Python headers: "
+        "apt-get install gcc python3-dev)") from exc
+
+__all__ = ["CGResult", "GaussSeidel", "build_hierarchy", "norm", "pcg", "vcycle"]
+
+# Rows of the finest level visited in this many interleaved blocks (see _gs.c): the finest
+# level is the grid in row-major order, where 2-4 blocks overlap their dependency chains
+# (measured: 1 block 2.1 ms, 2 blocks 1.26, 4 blocks 1.17 per sweep, a matrix-vector product
+# 1.24 ms, on a loaded machine); the coarse levels' aggregate order gains nothing from it.
+FINEST_CHAINS = 4
 
 
 class CGResult(NamedTuple):
@@ -45,6 +65,62 @@ def norm(a: NDArray[np.float64]) -> float:
     return math.sqrt(_dot(a, a))
 
 
+class GaussSeidel:
+    """Gauss-Seidel sweeps on the CSR matrices of one level (the smoother of ``vcycle``).
+
+    ``forward(A, x, b)`` and ``backward(A, x, b)`` update x in place. The rows are visited in
+    ``chains`` interleaved blocks (coupling/pressure/_gs.c), backward in exactly the reverse
+    order of forward, so that the pair is a symmetric smoother. The diagonal's positions and
+    inverse are kept for the last matrix seen and recomputed when another one comes (the
+    positions only when its sparsity pattern differs): the solver puts a new matrix with the
+    same pattern on the finest level at every Newton iteration.
+    """
+
+    def __init__(self, chains: int = 1) -> None:
+        if not (isinstance(chains, int) and chains >= 1):
+            raise ValueError(f"GaussSeidel: chains must be an integer >= 1, got {chains!r}")
+        self.chains = chains
+        self._A: sp.csr_matrix | None = None
+        self._indptr: NDArray[np.int32] | None = None
+        self._indices: NDArray[np.int32] | None = None
+        self._diagpos: NDArray[np.int32] | None = None
+        self._inv: NDArray[np.float64] | None = None
+        self._data: NDArray[np.float64] | None = None
+
+    def _prepare(self, A: sp.csr_matrix) -> None:
+        if A is self._A:
+            return
+        same = (self._indptr is not None and self._indices is not None
+                and (A.indptr is self._indptr or np.array_equal(A.indptr, self._indptr))
+                and (A.indices is self._indices or np.array_equal(A.indices, self._indices)))
+        if not same:
+            if not A.has_sorted_indices:
+                A.sort_indices()
+            indptr = np.ascontiguousarray(A.indptr, dtype=np.int32)
+            indices = np.ascontiguousarray(A.indices, dtype=np.int32)
+            n = A.shape[0]
+            rows = np.repeat(np.arange(n, dtype=np.int32), np.diff(indptr))
+            pos = np.flatnonzero(indices == rows)
+            if pos.size != n or (n and (int(indices.min()) < 0 or int(indices.max()) >= A.shape[1])):
+                raise ValueError("GaussSeidel: the matrix needs one stored diagonal entry in every row")
+            self._indptr, self._indices, self._diagpos = indptr, indices, pos.astype(np.int32)
+        data = np.ascontiguousarray(A.data, dtype=np.float64)
+        diag = data[self._diagpos]
+        if not np.all(diag != 0.0):
+            raise ValueError("GaussSeidel: zero on the diagonal")
+        self._inv = 1.0 / diag
+        self._data = data
+        self._A = A
+
+    def forward(self, A: sp.csr_matrix, x: NDArray[np.float64], b: NDArray[np.float64]) -> None:
+        self._prepare(A)
+        _gs.sweep(self._indptr, self._indices, self._data, self._diagpos, self._inv, x, b, 1, self.chains)
+
+    def backward(self, A: sp.csr_matrix, x: NDArray[np.float64], b: NDArray[np.float64]) -> None:
+        self._prepare(A)
+        _gs.sweep(self._indptr, self._indices, self._data, self._diagpos, self._inv, x, b, 0, self.chains)
+
+
 def build_hierarchy(A: sp.csr_matrix) -> pyamg.MultilevelSolver:
     """Smoothed-aggregation hierarchy for the SPD matrix A.
 
@@ -52,6 +128,8 @@ def build_hierarchy(A: sp.csr_matrix) -> pyamg.MultilevelSolver:
     it with Arnoldi (dense BLAS); a coarse level of at most 100 unknowns keeps the dense
     coarse solve trivial; a forward Gauss-Seidel sweep before and a backward one after keep
     the V-cycle symmetric (a valid CG preconditioner) at half the cost of symmetric sweeps.
+    The sweeps are ``GaussSeidel``'s (one object per level: ``level.smoother``); pyamg's own
+    are only the ones its setup uses.
     """
     pre = ("gauss_seidel", {"sweep": "forward"})
     post = ("gauss_seidel", {"sweep": "backward"})
@@ -65,7 +143,8 @@ def build_hierarchy(A: sp.csr_matrix) -> pyamg.MultilevelSolver:
         if hasattr(level, "P"):
             level.P = level.P.tocsr()
             level.R = level.R.tocsr()
-    pyamg.relaxation.smoothing.change_smoothers(ml, pre, post)
+    for k, level in enumerate(ml.levels[:-1]):
+        level.smoother = GaussSeidel(FINEST_CHAINS if k == 0 else 1)
     return ml
 
 
@@ -73,7 +152,7 @@ def vcycle(ml: pyamg.MultilevelSolver, lvl: int, x: NDArray[np.float64], b: NDAr
     """One V-cycle on level ``lvl`` of the pyamg hierarchy ``ml``, in place on x."""
     level = ml.levels[lvl]
     A = level.A
-    level.presmoother(A, x, b)
+    level.smoother.forward(A, x, b)
     r = b - A @ x
     cb = level.R @ r
     if lvl == len(ml.levels) - 2:
@@ -82,7 +161,7 @@ def vcycle(ml: pyamg.MultilevelSolver, lvl: int, x: NDArray[np.float64], b: NDAr
         cx = np.zeros_like(cb)
         vcycle(ml, lvl + 1, cx, cb)
     x += level.P @ cx
-    level.postsmoother(A, x, b)
+    level.smoother.backward(A, x, b)
 
 
 def pcg(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rtol: float, maxiter: int,
