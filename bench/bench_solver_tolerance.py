@@ -19,8 +19,10 @@ Two steps:
                      [--setting "tol_pa=0.1,linear_rtol=1e-4" ...] [--repeats 1]
 
 Each --setting is one comma-separated list of SolverParams fields; the first setting is the
-reference (default: the shipped SolverParams). Settings run interleaved over the repeats
-(the machine's speed drifts); the time printed is the median of the repeats.
+reference (default: the shipped SolverParams); the word ``pyamg-gs`` in a setting smooths
+with pyamg's gauss_seidel instead of coupling/pressure/_gs.c (the sweeps before issue 11's
+eighth session). Settings run interleaved over the repeats (the machine's speed drifts);
+the time printed is the median of the repeats.
 """
 
 from __future__ import annotations
@@ -83,8 +85,11 @@ def capture(args) -> None:
 def _parse_setting(text: str) -> dict:
     from coupling.pressure import SolverParams
     fields = {f.name: f.type for f in dataclasses.fields(SolverParams)}
-    out = {}
+    out: dict = {}
     for item in filter(None, (s.strip() for s in text.split(","))):
+        if item == "pyamg-gs":
+            out["pyamg-gs"] = True
+            continue
         key, _, val = item.partition("=")
         if key not in fields:
             raise SystemExit(f"bench_solver_tolerance: unknown SolverParams field {key!r}")
@@ -92,8 +97,33 @@ def _parse_setting(text: str) -> dict:
     return out
 
 
+class _PyamgSweeps:
+    """pyamg's gauss_seidel behind the interface of coupling.pressure.linalg.GaussSeidel."""
+
+    def forward(self, A, x, b):
+        import pyamg
+        pyamg.relaxation.relaxation.gauss_seidel(A, x, b, iterations=1, sweep="forward")
+
+    def backward(self, A, x, b):
+        import pyamg
+        pyamg.relaxation.relaxation.gauss_seidel(A, x, b, iterations=1, sweep="backward")
+
+
 def _replay_once(case, grid, steps, settings: dict):
+    import coupling.pressure.solver as solver_mod
     from coupling.pressure import PressureSolver
+    from coupling.pressure.linalg import build_hierarchy
+
+    settings = dict(settings)
+    if settings.pop("pyamg-gs", False):
+        def build(A):
+            ml = build_hierarchy(A)
+            for level in ml.levels[:-1]:
+                level.smoother = _PyamgSweeps()
+            return ml
+        solver_mod.build_hierarchy = build
+    else:
+        solver_mod.build_hierarchy = build_hierarchy
     solver = PressureSolver(grid, case.gas_params(), dataclasses.replace(case.solver, **settings))
     P = steps["p_in"][0]
     out, newton, cg = [], 0, 0

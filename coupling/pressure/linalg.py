@@ -185,6 +185,7 @@ def pcg(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rt
     z = np.zeros_like(b)
     vcycle(ml, 0, z, r)
     p = z.copy()
+    w = np.empty_like(b)          # scratch: the products below without a temporary each
     rz = _dot(r, z)
     rel = 1.0
     prev = math.inf
@@ -194,10 +195,11 @@ def pcg(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rt
         if not (pAp > 0.0):
             return CGResult(x, k, False, rel, False, math.inf)
         alpha = rz / pAp
-        x += alpha * p
-        r -= alpha * Ap
+        x += np.multiply(p, alpha, out=w)
+        r -= np.multiply(Ap, alpha, out=w)
         rel = math.sqrt(_dot(r, r)) / bnorm
-        inc = abs(alpha) * float(np.max(np.abs(p) * to_pa))
+        # |p| to_pa = |p to_pa| exactly (to_pa > 0): the same numbers in one scratch array
+        inc = abs(alpha) * float(np.max(np.abs(np.multiply(p, to_pa, out=w), out=w)))
         q = min(inc / prev, 0.9) if k > 1 else 0.5
         err = inc * q / (1.0 - q)
         if k == 1 and inc <= first_tol_pa:
