@@ -21,6 +21,7 @@ on the full-scale grid costs about one matrix-vector product instead of 2.6
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -30,13 +31,12 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     import scipy.sparse as sp
 
+from coupling.resources import ResourceMissing
+
 try:
     from coupling.pressure import _gs
-except ImportError as exc:        # a checkout whose extension was never built
-    raise ImportError(
-        "coupling.pressure._gs (the pressure solver's C extension, coupling/pressure/_gs.c) is not built: "
-        "run 'pip install -e .' in the checkout (needs a C compiler and the Python headers: "
-        "apt-get install gcc python3-dev)") from exc
+except ImportError:               # a checkout whose extension was never built: said on first use
+    _gs = None  # type: ignore[assignment]
 
 __all__ = ["CGResult", "GaussSeidel", "build_hierarchy", "norm", "pcg", "vcycle"]
 
@@ -65,6 +65,18 @@ def norm(a: NDArray[np.float64]) -> float:
     return math.sqrt(_dot(a, a))
 
 
+def _check_extension() -> None:
+    """ResourceMissing (one line, naming the command that builds it) when the C extension is
+    not built, or, in a checkout, older than its source."""
+    build = "run 'pip install -e .' in the checkout (needs gcc and python3-dev)"
+    if _gs is None:
+        raise ResourceMissing(f"the pressure solver's C extension coupling.pressure._gs is not built: {build}")
+    src = Path(__file__).with_name("_gs.c")
+    lib = Path(_gs.__file__ or "")
+    if src.is_file() and lib.is_file() and src.stat().st_mtime > lib.stat().st_mtime:
+        raise ResourceMissing(f"the pressure solver's C extension {lib.name} is older than {src.name}: {build}")
+
+
 class GaussSeidel:
     """Gauss-Seidel sweeps on the CSR matrices of one level (the smoother of ``vcycle``).
 
@@ -79,6 +91,7 @@ class GaussSeidel:
     def __init__(self, chains: int = 1) -> None:
         if not (isinstance(chains, int) and chains >= 1):
             raise ValueError(f"GaussSeidel: chains must be an integer >= 1, got {chains!r}")
+        _check_extension()
         self.chains = chains
         self._A: sp.csr_matrix | None = None
         self._indptr: NDArray[np.int32] | None = None

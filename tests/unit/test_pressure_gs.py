@@ -5,6 +5,8 @@ smooth and converge; and their errors on bad input."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -138,3 +140,28 @@ def test_bad_input_is_refused_with_a_named_error():
     no_diag = sp.csr_matrix(np.array([[0.0, 1.0], [1.0, 2.0]]))
     with pytest.raises(ValueError, match="one stored diagonal entry in every row"):
         GaussSeidel().forward(no_diag, np.zeros(2), np.ones(2))
+
+
+def test_a_missing_or_stale_extension_is_one_named_error(monkeypatch, tmp_path):
+    """Without the built extension (or with one older than _gs.c, in a checkout) the solver
+    says so in one line that names the command to run, instead of a traceback."""
+    import os
+
+    from coupling.pressure import linalg
+    from coupling.resources import ResourceMissing
+
+    monkeypatch.setattr(linalg, "_gs", None)
+    with pytest.raises(ResourceMissing, match=r"not built: run 'pip install -e \.'"):
+        GaussSeidel()
+    monkeypatch.undo()
+    lib = Path(_gs.__file__)
+    src = lib.with_name("_gs.c")
+    if not src.is_file():
+        pytest.skip("an installed package: no source beside the extension")
+    st = src.stat()
+    try:
+        os.utime(src, (st.st_atime, lib.stat().st_mtime + 10.0))
+        with pytest.raises(ResourceMissing, match=r"older than _gs\.c"):
+            GaussSeidel()
+    finally:
+        os.utime(src, (st.st_atime, st.st_mtime))
