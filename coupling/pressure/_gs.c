@@ -10,8 +10,8 @@
    processor overlaps K independent dependency chains. That is still a Gauss-Seidel sweep,
    in another (fixed) order of the rows; the backward sweep visits exactly the reverse order,
    so forward-then-backward is a symmetric smoother and the V-cycle a valid CG
-   preconditioner. Measured (bench/bench_solver_tolerance.py): about a matrix-vector
-   product per sweep with K = 4 on the finest level.
+   preconditioner. Measured on the full-scale grid (159 036 unknowns, quiet machine): 0.76 ms
+   per sweep with K = 4 against pyamg's 1.45 ms, a matrix-vector product 0.55 ms.
 
    sweep(indptr, indices, data, diagpos, inv_diag, x, b, forward, chains) -> None
      CSR matrix (int32 indptr and indices, float64 data) with a non-zero diagonal entry in

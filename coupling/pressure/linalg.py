@@ -14,8 +14,8 @@ the 1/(2P) of the Q = P^2 unknowns), which a residual-only CG cannot express.
 The V-cycle smooths with ``GaussSeidel`` (the C extension coupling/pressure/_gs.c) instead of
 pyamg's gauss_seidel: the same forward-then-backward symmetric pair, the finest level's rows
 visited in 4 interleaved blocks, the diagonal's inverse computed once per matrix. One sweep
-on the full-scale grid costs about one matrix-vector product instead of 2.6
-(bench/bench_solver_tolerance.py has the side-by-side figures).
+on the full-scale grid costs 1.4 matrix-vector products instead of 2.6 (0.76 against 1.45 ms;
+a V-cycle 5.0 against 6.3 ms; bench/bench_solver_tolerance.py has the whole-step figures).
 """
 
 from __future__ import annotations
@@ -42,8 +42,9 @@ __all__ = ["CGResult", "GaussSeidel", "build_hierarchy", "norm", "pcg", "vcycle"
 
 # Rows of the finest level visited in this many interleaved blocks (see _gs.c): the finest
 # level is the grid in row-major order, where 2-4 blocks overlap their dependency chains
-# (measured: 1 block 2.1 ms, 2 blocks 1.26, 4 blocks 1.17 per sweep, a matrix-vector product
-# 1.24 ms, on a loaded machine); the coarse levels' aggregate order gains nothing from it.
+# (measured on the full-scale grid with the machine loaded: 1 block 2.1 ms, 2 blocks 1.26,
+# 4 blocks 1.17 per sweep, a matrix-vector product 1.24 ms; quiet: 4 blocks 0.76 ms, pyamg's
+# sweep 1.45, a product 0.55); on the coarse levels (aggregate order) blocks made it slower.
 FINEST_CHAINS = 4
 
 
@@ -73,7 +74,8 @@ def _check_extension() -> None:
         raise ResourceMissing(f"the pressure solver's C extension coupling.pressure._gs is not built: {build}")
     src = Path(__file__).with_name("_gs.c")
     lib = Path(_gs.__file__ or "")
-    if src.is_file() and lib.is_file() and src.stat().st_mtime > lib.stat().st_mtime:
+    # 2 s of slack: the build copies the library with its mtime cut to whole seconds
+    if src.is_file() and lib.is_file() and src.stat().st_mtime > lib.stat().st_mtime + 2.0:
         raise ResourceMissing(f"the pressure solver's C extension {lib.name} is older than {src.name}: {build}")
 
 
