@@ -15,11 +15,12 @@ Two steps:
 
     .venv/bin/python bench/bench_solver_tolerance.py capture DIR [--case cases/paper_2p34kPa]
                      [--overpressure-pa 2000] [--duration-s 0.03] [--skip-s 0.0]
-    .venv/bin/python bench/bench_solver_tolerance.py replay DIR [--set tol_pa=0.01 ...]
+    .venv/bin/python bench/bench_solver_tolerance.py replay DIR
                      [--setting "tol_pa=0.1,linear_rtol=1e-4" ...] [--repeats 1]
 
-Each --setting is one comma-separated list of SolverParams fields; the first setting is the
-reference (default: the shipped SolverParams); the word ``pyamg-gs`` in a setting smooths
+Each --setting is one comma-separated list of SolverParams fields over the case's own
+``[solver]`` (the paper cases: tol_pa = 0.1); the first setting is the reference (default:
+the case's settings as they are); the word ``pyamg-gs`` in a setting smooths
 with pyamg's gauss_seidel instead of coupling/pressure/_gs.c (the sweeps before issue 11's
 eighth session). Settings run interleaved over the repeats (the machine's speed drifts);
 the time printed is the median of the repeats.
@@ -180,7 +181,7 @@ def replay(args) -> None:
         dP = float(np.max(np.abs(P - ref)))
         g = np.hypot(*np.gradient(P, h, axis=(1, 2)))
         dg = float(np.max(np.abs(g - gref))) / gscale
-        label = ",".join(f"{k}={v}" for k, v in s.items()) or "(shipped SolverParams)"
+        label = ",".join(f"{k}={v}" for k, v in s.items()) or "(the case's [solver])"
         print(f"{label:42s} {t / n:10.4f} {t / t_ref:6.3f} {newton / n:7.2f} {cg / n:6.2f} {builds:6d} "
               f"{dP:11.3g} {dP / dp:8.1e} {dg:17.2e}")
 
