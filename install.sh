@@ -56,7 +56,8 @@ if [ ! -x .venv/bin/python ]; then
   "$py" -m venv .venv
 fi
 if ! .venv/bin/python -c "import coupling, coupling.pressure._gs, numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest" >/dev/null 2>&1 \
-   || [ pyproject.toml -nt .venv/.installed ] || [ setup.py -nt .venv/.installed ]; then
+   || [ pyproject.toml -nt .venv/.installed ] || [ setup.py -nt .venv/.installed ] \
+   || [ coupling/pressure/_gs.c -nt .venv/.installed ]; then
   say "installing the project and its Python dependencies into .venv"
   .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -e ".[test]"
