@@ -142,7 +142,7 @@ def test_bad_input_is_refused_with_a_named_error():
         GaussSeidel().forward(no_diag, np.zeros(2), np.ones(2))
 
 
-def test_a_missing_or_stale_extension_is_one_named_error(monkeypatch, tmp_path):
+def test_a_missing_or_stale_extension_is_one_named_error(monkeypatch):
     """Without the built extension (or with one older than _gs.c, in a checkout) the solver
     says so in one line that names the command to run, instead of a traceback."""
     import os
