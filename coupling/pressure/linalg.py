@@ -108,9 +108,7 @@ class GaussSeidel:
         same = (self._indptr is not None and self._indices is not None
                 and (A.indptr is self._indptr or np.array_equal(A.indptr, self._indptr))
                 and (A.indices is self._indices or np.array_equal(A.indices, self._indices)))
-        if not same:
-            if not A.has_sorted_indices:
-                A.sort_indices()
+        if not same:                  # the sweep needs only the diagonal's position, any order
             indptr = np.ascontiguousarray(A.indptr, dtype=np.int32)
             indices = np.ascontiguousarray(A.indices, dtype=np.int32)
             n = A.shape[0]
@@ -143,8 +141,9 @@ def build_hierarchy(A: sp.csr_matrix) -> pyamg.MultilevelSolver:
     it with Arnoldi (dense BLAS); a coarse level of at most 100 unknowns keeps the dense
     coarse solve trivial; a forward Gauss-Seidel sweep before and a backward one after keep
     the V-cycle symmetric (a valid CG preconditioner) at half the cost of symmetric sweeps.
-    The sweeps are ``GaussSeidel``'s (one object per level: ``level.smoother``); pyamg's own
-    are only the ones its setup uses.
+    ``vcycle`` sweeps with ``GaussSeidel`` (one object per level: ``level.smoother``); the
+    pyamg smoothers set here serve only ``ml.aspreconditioner``, which bench/bench_linalg.py
+    compares against.
     """
     pre = ("gauss_seidel", {"sweep": "forward"})
     post = ("gauss_seidel", {"sweep": "backward"})
