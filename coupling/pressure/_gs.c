@@ -16,7 +16,12 @@
    sweep(indptr, indices, data, diagpos, inv_diag, x, b, forward, chains) -> None
      CSR matrix (int32 indptr and indices, float64 data) with a non-zero diagonal entry in
      every row at data[diagpos[i]]; inv_diag[i] = 1 / data[diagpos[i]]; x (float64,
-     updated in place) and b (float64); forward: 1 forward, 0 backward; chains >= 1. */
+     updated in place) and b (float64); forward: 1 forward, 0 backward; chains >= 1.
+     The matrix may have more columns than rows: the rows of one rank of a distributed level
+     (coupling/pressure/distributed.py), its own unknowns first and the ghost values of its
+     neighbours' after them, which the sweep reads and does not change. x then holds all
+     columns (at least n entries; the caller checks that the column indices lie inside it),
+     b the n rows. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -83,10 +88,10 @@ static PyObject *sweep(PyObject *self, PyObject *args)
   if (got == 7) {
     const Py_ssize_t n = v[0].shape[0] - 1;
     const Py_ssize_t nnz = v[1].shape[0];
-    if (n < 0 || v[2].shape[0] != nnz || v[3].shape[0] != n || v[4].shape[0] != n || v[5].shape[0] != n ||
+    if (n < 0 || v[2].shape[0] != nnz || v[3].shape[0] != n || v[4].shape[0] != n || v[5].shape[0] < n ||
         v[6].shape[0] != n || chains < 1 || n > 0x7fffffff) {
       PyErr_SetString(PyExc_ValueError, "_gs.sweep: inconsistent sizes (indptr n+1, indices and data nnz, "
-                                        "diagpos, inv_diag, x and b n) or chains < 1");
+                                        "diagpos, inv_diag and b n, x at least n) or chains < 1");
     } else {
       const int *Ap = (const int *) v[0].buf;
       if (n > 0 && (Ap[0] != 0 || Ap[n] != nnz)) {

@@ -20,9 +20,11 @@ a V-cycle 5.0 against 6.3 ms; bench/bench_solver_tolerance.py has the whole-step
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pyamg
@@ -126,12 +128,61 @@ class GaussSeidel:
         self._A = A
 
     def forward(self, A: sp.csr_matrix, x: NDArray[np.float64], b: NDArray[np.float64]) -> None:
-        self._prepare(A)
-        _gs.sweep(self._indptr, self._indices, self._data, self._diagpos, self._inv, x, b, 1, self.chains)
+        self._sweep(A, x, b, 1)
 
     def backward(self, A: sp.csr_matrix, x: NDArray[np.float64], b: NDArray[np.float64]) -> None:
+        self._sweep(A, x, b, 0)
+
+    def _sweep(self, A: sp.csr_matrix, x: NDArray[np.float64], b: NDArray[np.float64], forward: int) -> None:
+        # A may have more columns than rows (a rank's rows of a distributed level, its ghost
+        # values after its own: coupling/pressure/distributed.py); x holds every column, and
+        # the C sweep trusts that (it reads x at the column indices, checked in _prepare)
+        if x.shape[0] != A.shape[1]:
+            raise ValueError(f"GaussSeidel: x has {x.shape[0]} entries for a matrix of {A.shape[1]} columns")
         self._prepare(A)
-        _gs.sweep(self._indptr, self._indices, self._data, self._diagpos, self._inv, x, b, 0, self.chains)
+        _gs.sweep(self._indptr, self._indices, self._data, self._diagpos, self._inv, x, b, forward, self.chains)
+
+
+def _bsr_class() -> Any:
+    """scipy's class that defines the BSR ``sum_duplicates`` (a private name that moves)."""
+    import scipy.sparse as sparse
+    for cls in type(sparse.bsr_matrix((1, 1))).__mro__:
+        if "sum_duplicates" in cls.__dict__:
+            return cls
+    raise AssertionError("scipy.sparse.bsr_matrix has no sum_duplicates")
+
+
+@contextlib.contextmanager
+def _compiled_bsr_dedup() -> Iterator[None]:
+    """Inside: BSR matrices of 1x1 blocks sum their duplicates with scipy's compiled CSR
+    routine instead of BSR's Python loop over every stored entry.
+
+    Why: pyamg keeps the coarse operators as BSR, and the prolongation smoother's
+    ``abs(A)`` makes each of them canonical first: that loop took 0.20 s of the 0.27 s of a
+    full-scale hierarchy set-up (3 levels; measured with cProfile), and the set-up is
+    on the critical path of a pressure solve shared by the ranks. The result is the same
+    (sorted indices, duplicates added). The patch is process-wide while it lasts; another
+    thread meeting it gets the same numbers."""
+    import scipy.sparse as sparse
+    cls = _bsr_class()
+    slow = cls.sum_duplicates
+
+    def fast(self: Any) -> None:
+        if self.blocksize != (1, 1):
+            return slow(self)
+        if self.has_canonical_format:
+            return None
+        c = sparse.csr_matrix((self.data.reshape(-1), self.indices, self.indptr), shape=self.shape)
+        c.sum_duplicates()
+        self.indptr, self.indices, self.data = c.indptr, c.indices, c.data.reshape(-1, 1, 1)
+        self.has_canonical_format = True
+        return None
+
+    cls.sum_duplicates = fast
+    try:
+        yield
+    finally:
+        cls.sum_duplicates = slow
 
 
 def build_hierarchy(A: sp.csr_matrix) -> pyamg.MultilevelSolver:
@@ -147,10 +198,11 @@ def build_hierarchy(A: sp.csr_matrix) -> pyamg.MultilevelSolver:
     """
     pre = ("gauss_seidel", {"sweep": "forward"})
     post = ("gauss_seidel", {"sweep": "backward"})
-    ml = pyamg.smoothed_aggregation_solver(
-        A, symmetry="symmetric", max_coarse=100,
-        smooth=("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"}),
-        presmoother=pre, postsmoother=post, improve_candidates=None)
+    with _compiled_bsr_dedup():
+        ml = pyamg.smoothed_aggregation_solver(
+            A, symmetry="symmetric", max_coarse=100,
+            smooth=("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"}),
+            presmoother=pre, postsmoother=post, improve_candidates=None)
     # Coarse operators come out as BSR with 1x1 blocks; CSR relaxes and multiplies twice as fast.
     for level in ml.levels:
         level.A = level.A.tocsr()

@@ -132,7 +132,9 @@ def test_bad_input_is_refused_with_a_named_error():
     with pytest.raises(TypeError, match="x must be a 1-D contiguous array of float64"):
         _gs.sweep(A.indptr, A.indices, A.data, dp, inv, x.astype(np.float32), b, 1, 1)
     with pytest.raises(ValueError, match="inconsistent sizes"):
-        _gs.sweep(A.indptr, A.indices, A.data, dp, inv, np.zeros(n + 1), b, 1, 1)
+        _gs.sweep(A.indptr, A.indices, A.data, dp, inv, np.zeros(n - 1), b, 1, 1)
+    with pytest.raises(ValueError, match="x has 21 entries for a matrix of 20 columns"):
+        GaussSeidel().forward(A, np.zeros(n + 1), b)
     with pytest.raises(ValueError, match="inconsistent sizes"):
         _gs.sweep(A.indptr, A.indices, A.data, dp, inv, x, b, 1, 0)
     with pytest.raises(ValueError, match="chains must be an integer >= 1"):
@@ -165,3 +167,4 @@ def test_a_missing_or_stale_extension_is_one_named_error(monkeypatch):
             GaussSeidel()
     finally:
         os.utime(src, (st.st_atime, st.st_mtime))
+
