@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -116,6 +116,11 @@ class PressureSolver:
         Physics (overpressure, viscosity, bead radius, P_atm, gap).
     solver_params : SolverParams, optional
         Numerics (tolerances, AMG reuse policy, boundary kinds).
+    comm : mpi4py communicator, optional
+        The ranks that share the solve (coupling/pressure/distributed.py). Every rank of it
+        must make the same calls with the same fields; CG and the large levels of the V-cycle
+        are distributed over them, the Newton iteration is replicated, and every rank returns
+        the same pressure. None or a one-rank communicator: the serial solve.
 
     Fields passed in and out are arrays of shape ``grid.shape`` indexed [j, i]; pressures are
     ABSOLUTE [Pa]; returned pressures hold, in inactive cells, the boundary pressure
@@ -127,7 +132,8 @@ class PressureSolver:
         Statistics of the last ``step``/``steady``.
     """
 
-    def __init__(self, grid: CellGrid, params: GasParams, solver_params: SolverParams | None = None) -> None:
+    def __init__(self, grid: CellGrid, params: GasParams, solver_params: SolverParams | None = None, *,
+                 comm: Any = None) -> None:
         if not isinstance(grid, CellGrid):
             raise InvalidInputError(f"grid must be a coupling.grid.CellGrid, got {type(grid).__name__}")
         if not isinstance(params, GasParams):
@@ -180,7 +186,17 @@ class PressureSolver:
         self._indptr, self._indices = tag.indptr.copy(), tag.indices.copy()
         self._gather = np.argsort(slot)      # CSR position -> entry in (diag, ab, ba)
         self._slot_diag = slot[:m]
+        # The ranks that share the linear solves (coupling/pressure/distributed.py): every rank
+        # of ``comm`` runs the same Newton iteration; None or one rank: the serial solve.
+        self._comm: Any = None
+        self._reducer: Any = None
+        self._dh: Any = None
+        if comm is not None and comm.Get_size() > 1:
+            from coupling.pressure.distributed import Reducer
+            self._comm = comm.Dup()          # the solver's messages never meet the caller's
+            self._reducer = Reducer(self._comm)
         # AMG state.
+        self._disagreements = 0               # shared solves whose inputs the ranks had apart
         self._ml: pyamg.MultilevelSolver | None = None
         self._ml_diag: NDArray[np.float64] | None = None
         self._rebuild_next = True
@@ -236,6 +252,8 @@ class PressureSolver:
             rho_old = rho_new
         ux = self._check_velocity("ux", ux)
         uy = self._check_velocity("uy", uy)
+        if self._comm is not None:
+            P_old, rho_new, rho_old, ux, uy = self._agree(P_old, rho_new, rho_old, ux, uy)
         guess = None
         act = self.geometry.cell_of_unknown
         if self._history is not None:
@@ -257,6 +275,7 @@ class PressureSolver:
         would. A checkpoint does this (coupling/run/checkpoint.py), so that a run resumed from
         it, whose solver is fresh, gives the numbers of the run that wrote it."""
         self._ml = None
+        self._dh = None
         self._ml_diag = None
         self._rebuild_next = True
         self._history = None
@@ -276,6 +295,8 @@ class PressureSolver:
             raise InvalidInputError("steady: with inlet and rim both closed the steady pressure is undefined")
         rho = self._check_solid_fraction("solid_fraction_2d", solid_fraction_2d)
         P0 = self.initial_pressure() if pressure_guess_pa is None else self._check_pressure(pressure_guess_pa)
+        if self._comm is not None:
+            rho, P0 = self._agree(rho, P0)
         zero = np.zeros(self.grid.shape)
         P = self._newton(P0, rho, rho, zero, zero, None, "steady", t0)
         self._last_solid_fraction = rho.copy()
@@ -326,6 +347,22 @@ class PressureSolver:
         act = self.geometry.cell_of_unknown
         return float(np.sum(phi.ravel()[act] * P.ravel()[act]) * self.grid.cell_area_m2
                      * self.params.gap_m / self.params.p_atm_pa)
+
+    def _agree(self, *fields: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+        """The same fields on every rank of a shared solve: the replicated Newton iteration
+        needs them equal to the bit (or the ranks' decisions could part). A fingerprint of
+        each (the wrapping sum and the xor of its bits) is compared over the ranks; when one
+        differs (a caller whose ranks formed a field apart), rank 0's fields are broadcast."""
+        comm = self._comm
+        mine = []
+        for f in fields:
+            bits = np.ascontiguousarray(f, dtype=np.float64).view(np.uint64).ravel()
+            mine.append((int(np.add.reduce(bits, dtype=np.uint64)), int(np.bitwise_xor.reduce(bits))))
+        if all(other == mine for other in comm.allgather(mine)):
+            return fields
+        self._disagreements += 1
+        return tuple(comm.bcast(np.ascontiguousarray(f) if comm.Get_rank() == 0 else None, root=0)
+                     for f in fields)
 
     # ------------------------------------------------------------------ validation
     def _check_field(self, name: str, a: ArrayLike) -> NDArray[np.float64]:
@@ -513,6 +550,9 @@ class PressureSolver:
             if self._rebuild_next or self._ml is None:
                 ts = time.perf_counter()
                 self._ml = build_hierarchy(J)
+                if self._comm is not None:
+                    from coupling.pressure.distributed import DistributedHierarchy
+                    self._dh = DistributedHierarchy(self._ml, self._comm, self._reducer)
                 self._ml_diag = diag.copy()
                 self._builds += 1
                 self._rebuild_next = False
@@ -524,8 +564,13 @@ class PressureSolver:
                 # the Galerkin products of the matrix the hierarchy was built from.
                 self._ml.levels[0].A = J
                 fresh = False
-            x, its, ok, rel, tiny, err = pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
-                                             to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
+            if self._dh is not None:           # shared by the ranks: the same result on each
+                self._dh.set_finest(J)
+                x, its, ok, rel, tiny, err = self._dh.pcg(J, b, sp_.linear_rtol, sp_.max_linear_iterations,
+                                                          to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
+            else:
+                x, its, ok, rel, tiny, err = pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
+                                                 to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
             if ok and np.all(np.isfinite(x)):
                 # The residual rate says how good the preconditioner is only when CG ran down
                 # to rtol; a solve stopped early by the Pa step tolerance has a large final

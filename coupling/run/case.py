@@ -192,6 +192,12 @@ class NumericsParams:
         runs it, the drag lagging the pressure by one interval (coupling/run/gas.py). With no
         core to spare (as many ranks as CPUs on a node) the same pressure is solved in turn,
         with the same numbers: the thread would slow the rank whose core it shares.
+    share_pressure_solve : under ``mpirun`` with no core to spare for the solve's thread (as
+        many ranks as cores), every rank takes part in the pressure solve: CG and the
+        V-cycle's large levels are distributed over the ranks, the Newton iteration is
+        replicated (coupling/pressure/distributed.py). The pressures then differ from a
+        1-rank run's within the solver tolerance (a different smoother at the ranks' band
+        edges). false: rank 0 solves alone while the others wait (a 1-rank run's numbers).
     solver_rank_share : under ``mpirun -np 2`` with the overlapped solve on a second thread
         (only when the node has a core more than the ranks: otherwise it is solved in turn,
         coupling/run/gas.py), the grains of rank 0
@@ -226,6 +232,7 @@ class NumericsParams:
     relax_s: float = 0.02
     relax_until: str = "no_sliding"
     overlap_pressure: bool = True
+    share_pressure_solve: bool = True
     solver_rank_share: float = 1.0
     smoothing_passes: int = 1
     smoothing_confined: bool = True

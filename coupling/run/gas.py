@@ -13,7 +13,10 @@ grains).
 P(t_k) on a second thread while LIGGGHTS runs interval k (LIGGGHTS runs in C without the GIL,
 so the two use two cores), and the drag of interval k uses P(t_{k-1}): the drag lags the
 pressure by one interval. Without a spare core it solves the same P(t_k) in turn, with the
-same numbers. Both are used as
+same numbers. ``shared=True`` (several ranks and no spare core, the case's
+``numerics.share_pressure_solve``): every rank holds a solver on the run's communicator and
+takes part in every solve (coupling/pressure/distributed.py), instead of waiting for rank 0;
+every rank then has the pressure without a broadcast. Both are used as
 
     P = stepper.first(fields_0, interval_0)          # once, before the first interval
     stepper.launch(fields_k, interval_k)             # as interval k starts
@@ -83,21 +86,29 @@ def gas_step(solver, pressure, fields, fields_old, dt_s, solid_motion=True):
 class SyncPressure:
     """P(t_k) solved on rank 0 when interval k has ended; the drag of interval k+1 uses it."""
 
-    def __init__(self, solver, comm, timers, gas: GasBudget | None = None, solid_motion: bool = True):
-        self.solver, self.comm, self.timers = solver, comm, timers     # solver: rank 0 only
+    def __init__(self, solver, comm, timers, gas: GasBudget | None = None, solid_motion: bool = True,
+                 shared: bool = False):
+        # solver: rank 0 only, or (shared) every rank's, on a communicator of all the ranks
+        self.solver, self.comm, self.timers = solver, comm, timers
         self.solid_motion = solid_motion       # False: numerics.gas_sees_solid_motion = false
+        self.shared = bool(shared)
+        self.solves = solver is not None and (self.shared or comm.Get_rank() == 0)
         self.gas = gas if gas is not None else GasBudget()
         self.pressure = comm.bcast(solver.initial_pressure() if solver is not None else None, root=0)
         self.prev: tuple[GridFields, float] | None = None    # fields and length of the last interval
 
+    def _share(self, pressure):
+        """The pressure on every rank: each has it when they solved it together."""
+        return pressure if self.shared else self.comm.bcast(pressure, root=0)
+
     def first(self, fields: GridFields, interval_s: float) -> np.ndarray:
         """P(t_0): the valve opened one interval before t = 0 with the grains held still."""
         tc = time.perf_counter()
-        if self.comm.Get_rank() == 0:
+        if self.solves:
             self.gas.initial_m3 = self.solver.gas_content_m3(self.pressure, fields[0])
             self.pressure = self.gas.record(*gas_step(self.solver, self.pressure, fields, fields, interval_s,
                                                        self.solid_motion))
-        self.pressure = self.comm.bcast(self.pressure, root=0)
+        self.pressure = self._share(self.pressure)
         self.timers.pressure_s += time.perf_counter() - tc
         return self.pressure
 
@@ -108,11 +119,11 @@ class SyncPressure:
         """P(t_k) from P(t_{k-1}) over the interval that just ended: its porosity change over
         ITS length (eq. 2, storage term)."""
         tc = time.perf_counter()
-        if self.comm.Get_rank() == 0:
+        if self.solves:
             old, dt = self.prev
             self.pressure = self.gas.record(*gas_step(self.solver, self.pressure, fields, old, dt, self.solid_motion))
         self.timers.pressure_s += time.perf_counter() - tc
-        self.pressure = self.comm.bcast(self.pressure, root=0)
+        self.pressure = self._share(self.pressure)
         return self.pressure
 
     def close(self) -> None:
@@ -134,8 +145,10 @@ class OverlappedPressure(SyncPressure):
     18.7-18.9 s solving in turn (the DEM 18.3-19.2 s against 10.1-10.3 s)."""
 
     def __init__(self, solver, comm, timers, gas: GasBudget | None = None, solid_motion: bool = True,
-                 thread: bool = True):
-        super().__init__(solver, comm, timers, gas, solid_motion)
+                 thread: bool = True, shared: bool = False):
+        super().__init__(solver, comm, timers, gas, solid_motion, shared)
+        if self.shared and thread:
+            raise ValueError("OverlappedPressure: a solve shared by the ranks runs in turn, not on a thread")
         self.threaded = bool(thread)
         self.executor = (ThreadPoolExecutor(max_workers=1, thread_name_prefix="heleshaw-pressure",
                                             initializer=free_thread_affinity)
@@ -146,7 +159,7 @@ class OverlappedPressure(SyncPressure):
         # P(t_k) from P(t_{k-1}) over the interval that just ended (its porosity change over
         # its own length), on the other core while LIGGGHTS runs this interval (ctypes
         # releases the GIL); the drag of the next interval uses it
-        if self.prev is not None and self.solver is not None:
+        if self.prev is not None and self.solves:
             old, dt = self.prev
             if self.executor is not None:
                 self.pending = self.executor.submit(gas_step, self.solver, self.pressure, fields, old, dt,
@@ -167,7 +180,7 @@ class OverlappedPressure(SyncPressure):
             self.pressure = self.gas.record(*self.pending.result())
             self.pending = None
             self.timers.pressure_s += time.perf_counter() - tc
-        self.pressure = self.comm.bcast(self.pressure, root=0)
+        self.pressure = self._share(self.pressure)
         return self.pressure
 
     def close(self) -> None:

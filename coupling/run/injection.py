@@ -156,11 +156,17 @@ class InjectionRun:
             pressure = "overlapped" if nm.overlap_pressure else "sync"
         if pressure not in (None, "sync", "overlapped"):
             raise ValueError(f"pressure must be 'auto', 'sync', 'overlapped' or None, not {pressure!r}")
-        self.solver = (PressureSolver(self.grid, case.gas_params(), case.solver)
-                       if pressure is not None and self.rank == 0 else None)
+        # several ranks and no core to solve beside them: they all take part in the solve
+        # (coupling/pressure/distributed.py) instead of waiting for rank 0
+        self.shared_solve = (pressure is not None and self.comm.Get_size() > 1 and nm.share_pressure_solve
+                             and not (pressure == "overlapped" and self._spare_core))
+        self.solver = (PressureSolver(self.grid, case.gas_params(), case.solver,
+                                      comm=self.comm if self.shared_solve else None)
+                       if pressure is not None and (self.rank == 0 or self.shared_solve) else None)
         gas_args = (self.solver, self.comm, self.timers, self.gas, nm.gas_sees_solid_motion)
-        self.stepper = (SyncPressure(*gas_args) if pressure == "sync"
-                        else OverlappedPressure(*gas_args, thread=self._spare_core) if pressure == "overlapped"
+        self.stepper = (SyncPressure(*gas_args, shared=self.shared_solve) if pressure == "sync"
+                        else OverlappedPressure(*gas_args, thread=self._spare_core and not self.shared_solve,
+                                                shared=self.shared_solve) if pressure == "overlapped"
                         else None)
         self.observer = (RunObserver(case, self.run_dir, self.grid, progress_total_s=self.total_steps * nm.dt_s,
                                      rank=self.rank) if observer == _AUTO else observer)
@@ -564,9 +570,11 @@ class InjectionRun:
         gas = self.stepper
         if gas is None:
             return None
+        shared = f", shared by the {self.comm.Get_size()} ranks" if self.shared_solve else ""
         if isinstance(gas, OverlappedPressure):
-            return "overlapped, on a second thread" if gas.threaded else "overlapped, in turn (no spare core)"
-        return "synchronous"
+            return ("overlapped, on a second thread" if gas.threaded
+                    else "overlapped, in turn (no spare core)" + shared)
+        return "synchronous" + shared
 
     # --- checkpoints ----------------------------------------------------------------------
     def _checkpoint_due(self, t_s: float) -> bool:

@@ -229,7 +229,9 @@ def test_two_ranks_give_the_same_regime_and_radii(tmp_path, tiny_packing, name, 
     # the solve runs on a thread beside the ranks only with a core to spare (coupling/run/threads.py);
     # only then does rank 0 take fewer grains
     spare = (os.cpu_count() or 1) > 2
-    assert two["pressure_solve"] == ("overlapped, on a second thread" if spare else "overlapped, in turn (no spare core)")
+    # without one every rank takes part in the solve (coupling/pressure/distributed.py)
+    assert two["pressure_solve"] == ("overlapped, on a second thread" if spare
+                                     else "overlapped, in turn (no spare core), shared by the 2 ranks")
     if share < 1.0 and spare:     # the even cut of the box lies where a third of the grains are on its left
         x_cut = 0.5 * (xlo + xhi)
         assert np.mean(packing.x_m < x_cut) == pytest.approx(1 / 3, abs=0.01)

@@ -168,3 +168,29 @@ def test_a_missing_or_stale_extension_is_one_named_error(monkeypatch):
     finally:
         os.utime(src, (st.st_atime, st.st_mtime))
 
+
+@pytest.mark.parametrize("chains", [1, 4])
+def test_sweeps_of_a_ranks_rows_read_the_ghosts_and_leave_them(chains):
+    """A rank's rows of a distributed level (coupling/pressure/distributed.py): its own
+    columns first, its neighbours' (ghost) columns after; the sweep is Gauss-Seidel on the
+    own rows with the ghost values held, to the bit."""
+    from coupling.pressure.distributed import _renumber
+    A = laplacian_2d(9, 8)
+    lo, hi = 20, 47
+    a, b = int(A.indptr[lo]), int(A.indptr[hi])
+    local, ghosts = _renumber(A.indices[a:b], lo, hi)
+    own = hi - lo
+    rows = sp.csr_matrix((A.data[a:b], local, A.indptr[lo:hi + 1] - a), shape=(own, own + ghosts.size))
+    rng = np.random.default_rng(11)
+    xg = rng.normal(size=A.shape[0])
+    rhs = rng.normal(size=A.shape[0])
+    x = np.concatenate([xg[lo:hi], xg[ghosts]])
+    gs = GaussSeidel(chains)
+    for forward in (True, False):
+        ref = xg.copy()
+        order = [lo + i for i in chain_order(own, chains)]
+        python_sweep(A, ref, rhs, order if forward else order[::-1])
+        (gs.forward if forward else gs.backward)(rows, x, rhs[lo:hi])
+        assert np.array_equal(x[:own], ref[lo:hi])
+        assert np.array_equal(x[own:], xg[ghosts])       # the ghosts are read, not written
+        xg = ref

@@ -1,0 +1,378 @@
+"""The pressure solve shared by the MPI ranks (issue 11): the linear solves of the Newton
+iteration (CG and the V-cycle's large levels) distributed over the ranks' cores.
+
+Why. Under ``mpirun -np N`` with as many ranks as cores, no core is free to solve the pressure
+beside LIGGGHTS, and rank 0 solving alone made every other rank wait for it (at full scale,
+2 ranks: 6.5 s of every 23.6 s). Sharing the solve puts every core to work on it.
+
+What is shared, and what is not.
+
+- Distributed: CG and the V-cycle on the levels with at least ``MIN_ROWS_PER_RANK`` unknowns
+  per rank (at full scale the finest level, 159 036 unknowns, and the first aggregate level,
+  27 346). Each rank owns one contiguous block of each such level's unknowns (equal counts);
+  on the finest level these are bands of grid rows (the unknowns are the cells in row-major
+  order), on the aggregate levels pyamg's aggregate order, which follows the rows too (the
+  two halves of the finest level's rows share 304 of the 27 346 aggregates). A rank keeps
+  its rows of the level's matrix with the columns renumbered: its own unknowns first, then
+  the "ghost" unknowns of its neighbours that its rows reference, whose values it receives
+  before every product (``Halo``).
+- Replicated: the Newton iteration around the linear solves (assembly, residual, update,
+  stopping) and the AMG set-up run on every rank from the same fields (the deposit's sums are
+  added on every rank), and every rank holds the whole correction after each CG solve
+  (gathered), so every rank holds the same pressure. The small coarse levels are replicated too:
+  their cost is a fraction of a level's, their distribution would cost messages.
+- Reductions every rank agrees on to the bit (``Reducer``): with 2 ranks MPI's sum is a + b
+  on one rank and b + a on the other, equal in IEEE arithmetic; with more, the sum is formed
+  on rank 0 and broadcast. The ranks' CG and Newton decisions therefore agree, and no rank
+  can stop while another iterates.
+
+The smoother is Gauss-Seidel on each rank's own rows with its ghosts held at their values of
+the last exchange (the "hybrid" Gauss-Seidel of parallel AMG codes): a block-diagonal
+forward sweep before the coarse correction and the exactly reversed sweep after it, so that
+the V-cycle stays a symmetric preconditioner. It is a different, slightly weaker smoother
+than the serial one at the band edges; the iterates therefore differ from the serial solve's
+within the solver's tolerance, not to the bit (a 1-rank run's numbers are the serial ones).
+
+Pure array code: the communicator is handed in (an mpi4py communicator, which the solver
+duplicates so that its messages never meet the driver's).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from coupling.pressure.linalg import FINEST_CHAINS, CGResult, GaussSeidel, vcycle
+
+__all__ = ["DistributedHierarchy", "Halo", "MIN_ROWS_PER_RANK", "Reducer", "split"]
+
+#: A level is distributed when it has at least this many unknowns per rank: below it a
+#: level's sweep costs less than the messages around it (a product of the 2 548-unknown
+#: third level of the full-scale grid takes 0.03 ms; a message ~0.01 ms).
+MIN_ROWS_PER_RANK = 4000
+
+_TAG = 7411
+
+
+def split(n: int, size: int) -> NDArray[np.int64]:
+    """Offsets of ``size`` contiguous blocks of n unknowns of (almost) equal counts:
+    rank p owns [offsets[p], offsets[p + 1])."""
+    return (np.arange(size + 1, dtype=np.int64) * n) // size
+
+
+class Reducer:
+    """Sums and maxima over the ranks that every rank receives to the bit."""
+
+    def __init__(self, comm: Any) -> None:
+        from mpi4py import MPI
+        self.comm, self._mpi = comm, MPI
+        self.size, self.rank = comm.Get_size(), comm.Get_rank()
+        self._one = np.empty(1)
+        self._out = np.empty(1)
+
+    def sum(self, a: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The elementwise sum of ``a`` (contiguous float64) over the ranks."""
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        out = np.empty_like(a)
+        self._reduce(a, out, self._mpi.SUM)
+        return out
+
+    def sum_scalar(self, v: float) -> float:
+        self._one[0] = v
+        self._reduce(self._one, self._out, self._mpi.SUM)
+        return float(self._out[0])
+
+    def max_scalar(self, v: float) -> float:
+        self._one[0] = v
+        self._reduce(self._one, self._out, self._mpi.MAX)
+        return float(self._out[0])
+
+    def _reduce(self, a: NDArray[np.float64], out: NDArray[np.float64], op: Any) -> None:
+        if self.size <= 2:                  # a + b and b + a: the same double
+            self.comm.Allreduce(a, out, op=op)
+        else:                               # one rank forms it: the same on every rank
+            self.comm.Reduce(a, out, op=op, root=0)
+            self.comm.Bcast(out, root=0)
+
+
+class Halo:
+    """The ghost values of one partitioned vector on this rank.
+
+    The rank owns the global unknowns [lo, hi) (``offsets``); its rows reference ``ghosts``
+    (sorted global indices outside [lo, hi)). A vector "with ghosts" has the rank's own
+    values first and the ghosts after them, in that order. ``exchange`` fills the ghosts
+    from their owners; ``accumulate`` does the reverse: values formed in the ghost slots
+    (a restriction's partial sums) are added to their owners' entries.
+    """
+
+    def __init__(self, ghosts: NDArray[np.int64], offsets: NDArray[np.int64], comm: Any) -> None:
+        from mpi4py import MPI
+        self._mpi = MPI
+        self.comm = comm
+        rank, size = comm.Get_rank(), comm.Get_size()
+        lo, hi = int(offsets[rank]), int(offsets[rank + 1])
+        ghosts = np.asarray(ghosts, dtype=np.int64)
+        if ghosts.size and (np.any(np.diff(ghosts) <= 0) or np.any((ghosts >= lo) & (ghosts < hi))):
+            raise ValueError("Halo: ghosts must be sorted, unique and owned by other ranks")
+        self.own = hi - lo
+        self.n_ghosts = int(ghosts.size)
+        owner = np.searchsorted(offsets, ghosts, side="right") - 1
+        # the ghosts of one owner are one contiguous slice (sorted indices, contiguous blocks)
+        self.recv: dict[int, slice] = {}
+        wanted = []
+        for q in range(size):
+            pos = np.flatnonzero(owner == q)
+            wanted.append(ghosts[pos])
+            if q != rank and pos.size:
+                self.recv[q] = slice(self.own + int(pos[0]), self.own + int(pos[-1]) + 1)
+        asked = comm.alltoall(wanted)      # what every rank wants of this one's unknowns
+        self.send = {q: (np.asarray(asked[q], dtype=np.int64) - lo).astype(np.intp)
+                     for q in range(size) if q != rank and len(asked[q])}
+        self._sbuf = {q: np.empty(idx.size) for q, idx in self.send.items()}
+        self._rbuf = {q: np.empty(s.stop - s.start) for q, s in self.recv.items()}
+
+    def exchange(self, x: NDArray[np.float64]) -> None:
+        """x (own values, then ghosts): the ghosts receive their owners' current values."""
+        reqs = [self.comm.Irecv(x[s], source=q, tag=_TAG) for q, s in self.recv.items()]
+        for q, idx in self.send.items():
+            buf = self._sbuf[q]
+            np.take(x, idx, out=buf)
+            reqs.append(self.comm.Isend(buf, dest=q, tag=_TAG))
+        self._mpi.Request.Waitall(reqs)
+
+    def accumulate(self, v: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+        """out (own values) += the values other ranks formed in their ghost slots of them;
+        this rank's own ghost slots of ``v`` go to their owners."""
+        reqs = [self.comm.Irecv(self._sbuf[q], source=q, tag=_TAG) for q in self.send]
+        for q, s in self.recv.items():
+            buf = self._rbuf[q]
+            buf[:] = v[s]
+            reqs.append(self.comm.Isend(buf, dest=q, tag=_TAG))
+        self._mpi.Request.Waitall(reqs)
+        for q, idx in self.send.items():
+            out[idx] += self._sbuf[q]           # idx unique: one owner entry per ghost
+
+
+def _renumber(indices: NDArray[np.int32], lo: int, hi: int
+              ) -> tuple[NDArray[np.int32], NDArray[np.int64]]:
+    """Columns of a rank's rows: own (lo <= c < hi) -> c - lo, others -> own count + their
+    position among the sorted distinct others (the ghosts)."""
+    cols = indices.astype(np.int64)
+    own = (cols >= lo) & (cols < hi)
+    ghosts = np.unique(cols[~own])
+    local = np.where(own, cols - lo, (hi - lo) + np.searchsorted(ghosts, cols))
+    return local.astype(np.int32), ghosts
+
+
+class LocalRows:
+    """This rank's rows [lo, hi) of an n x n CSR matrix of a distributed level, columns
+    renumbered own-then-ghost (``Halo``). ``update(A)`` takes a new matrix with the same
+    sparsity pattern (the finest level's Jacobian of every Newton iteration): its rows are a
+    view of A's data, nothing is copied."""
+
+    def __init__(self, A: sp.csr_matrix, offsets: NDArray[np.int64], comm: Any, chains: int) -> None:
+        rank = comm.Get_rank()
+        lo, hi = int(offsets[rank]), int(offsets[rank + 1])
+        self.lo, self.hi = lo, hi
+        a, b = int(A.indptr[lo]), int(A.indptr[hi])
+        self._span = (a, b)
+        self._indptr = (A.indptr[lo:hi + 1] - a).astype(np.int32)
+        self._indices, ghosts = _renumber(A.indices[a:b], lo, hi)
+        self._pattern = (A.indptr, A.indices)
+        self.halo = Halo(ghosts, offsets, comm)
+        self.shape = (hi - lo, hi - lo + int(ghosts.size))
+        self.smoother = GaussSeidel(chains)
+        self.A: sp.csr_matrix
+        self.update(A)
+
+    def update(self, A: sp.csr_matrix) -> None:
+        ip, ix = self._pattern
+        if not ((A.indptr is ip or np.array_equal(A.indptr, ip)) and (A.indices is ix or np.array_equal(A.indices, ix))):
+            raise ValueError("LocalRows.update: the matrix has another sparsity pattern")
+        a, b = self._span
+        self.A = sp.csr_matrix((A.data[a:b], self._indices, self._indptr), shape=self.shape, copy=False)
+
+    def ext(self) -> NDArray[np.float64]:
+        """A zero vector with this rank's own values and ghost slots."""
+        return np.zeros(self.shape[1])
+
+
+class LocalTransfer:
+    """This rank's rows of a level's prolongation P (fine unknowns x coarse), for a coarse
+    level that is distributed too (``coarse_offsets``: its columns renumbered with a coarse
+    ``Halo``) or replicated (None: global columns, the restriction summed over the ranks)."""
+
+    def __init__(self, P: sp.csr_matrix, fine_offsets: NDArray[np.int64],
+                 coarse_offsets: NDArray[np.int64] | None, comm: Any, reducer: Reducer) -> None:
+        rank = comm.Get_rank()
+        lo, hi = int(fine_offsets[rank]), int(fine_offsets[rank + 1])
+        rows = P[lo:hi].tocsr()
+        self.reducer = reducer
+        if coarse_offsets is None:
+            self.halo = None
+            self.P = rows
+            self.n_coarse_own = P.shape[1]
+        else:
+            clo, chi = int(coarse_offsets[rank]), int(coarse_offsets[rank + 1])
+            local, ghosts = _renumber(rows.indices, clo, chi)
+            self.halo = Halo(ghosts, coarse_offsets, comm)
+            self.n_coarse_own = chi - clo
+            self.P = sp.csr_matrix((rows.data, local, rows.indptr),
+                                   shape=(hi - lo, chi - clo + int(ghosts.size)))
+            self._ext = np.zeros(self.P.shape[1])
+        self.R = self.P.T.tocsr()
+
+    def restrict(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
+        """R r of this rank's fine residual: the coarse level's own part (distributed) or the
+        whole coarse vector (replicated), summed over the ranks."""
+        v = self.R @ r
+        if self.halo is None:
+            return self.reducer.sum(v)
+        out = v[:self.n_coarse_own].copy()
+        self.halo.accumulate(v, out)
+        return out
+
+    def prolong_add(self, xc: NDArray[np.float64], x: NDArray[np.float64]) -> None:
+        """x (this rank's fine values) += P xc, xc the coarse level's own part or whole vector."""
+        if self.halo is None:
+            x += self.P @ xc
+            return
+        ext = self._ext
+        ext[:self.n_coarse_own] = xc
+        self.halo.exchange(ext)
+        x += self.P @ ext
+
+
+class DistributedHierarchy:
+    """The V-cycle of a pyamg hierarchy ``ml`` (coupling/pressure/linalg.build_hierarchy)
+    with its large levels distributed over the ranks of ``comm``, and CG around it.
+
+    Every rank builds the same hierarchy (the same matrix, a deterministic set-up) and keeps
+    its rows of the distributed levels; ``set_finest(J)`` puts the Newton iteration's
+    current matrix on the finest level (the coarse levels keep the Galerkin products of the
+    matrix the hierarchy was built from, as in the serial solve). ``pcg`` has the serial
+    ``linalg.pcg``'s interface and stopping rules and returns the whole solution on every rank.
+    """
+
+    def __init__(self, ml: Any, comm: Any, reducer: Reducer | None = None,
+                 min_rows_per_rank: int | None = None) -> None:
+        from mpi4py import MPI
+        self._mpi = MPI
+        self.ml, self.comm = ml, comm
+        self.size, self.rank = comm.Get_size(), comm.Get_rank()
+        self.reducer = reducer or Reducer(comm)
+        levels = ml.levels
+        if min_rows_per_rank is None:
+            min_rows_per_rank = MIN_ROWS_PER_RANK
+        n_dist = 0
+        while n_dist < len(levels) - 1 and levels[n_dist].A.shape[0] >= min_rows_per_rank * self.size:
+            n_dist += 1
+        self.n_distributed = n_dist
+        self.offsets = [split(levels[k].A.shape[0], self.size) for k in range(n_dist)]
+        self.rows = [LocalRows(levels[k].A, self.offsets[k], comm, FINEST_CHAINS if k == 0 else 1)
+                     for k in range(n_dist)]
+        self.transfers = [LocalTransfer(levels[k].P, self.offsets[k],
+                                        self.offsets[k + 1] if k + 1 < n_dist else None, comm, self.reducer)
+                          for k in range(n_dist)]
+        n = levels[0].A.shape[0]
+        off = split(n, self.size)
+        self._counts = np.diff(off).astype(np.int64)
+        self._displs = off[:-1].astype(np.int64)
+        self.lo, self.hi = int(off[self.rank]), int(off[self.rank + 1])
+
+    def set_finest(self, J: sp.csr_matrix) -> None:
+        if self.n_distributed:
+            self.rows[0].update(J)
+
+    # ---------------------------------------------------------------- V-cycle
+    def vcycle(self, lvl: int, x: NDArray[np.float64], b: NDArray[np.float64]) -> None:
+        """One V-cycle on distributed level ``lvl``, in place on x (own values then ghosts,
+        zero on entry, ghosts included), b this rank's right-hand side."""
+        rows = self.rows[lvl]
+        A = rows.A
+        rows.smoother.forward(A, x, b)           # ghosts 0: the block of this rank alone
+        rows.halo.exchange(x)
+        r = b - A @ x
+        t = self.transfers[lvl]
+        cb = t.restrict(r)
+        if lvl + 1 < self.n_distributed:
+            cx = self.rows[lvl + 1].ext()
+            self.vcycle(lvl + 1, cx, cb)
+            t.prolong_add(cx[:t.n_coarse_own], x[:rows.shape[0]])
+        else:
+            ml = self.ml
+            if lvl + 1 == len(ml.levels) - 1:
+                cx = ml.coarse_solver(ml.levels[-1].A, cb)
+            else:
+                cx = np.zeros_like(cb)
+                vcycle(ml, lvl + 1, cx, cb)
+            t.prolong_add(cx, x[:rows.shape[0]])
+        rows.halo.exchange(x)
+        rows.smoother.backward(A, x, b)
+
+    def _precondition(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
+        z = self.rows[0].ext()
+        self.vcycle(0, z, r)
+        return z[:self.rows[0].shape[0]]
+
+    # ---------------------------------------------------------------- CG
+    def pcg(self, A: sp.csr_matrix, b_full: NDArray[np.float64], rtol: float, maxiter: int,
+            to_pa_full: NDArray[np.float64], step_tol_pa: float, first_tol_pa: float) -> CGResult:
+        """CG on A x = b (A the finest level's matrix, already ``set_finest``), as
+        ``linalg.pcg``: the same stopping rules on the global norms and steps; x is whole on
+        every rank (gathered)."""
+        if not self.n_distributed:                # nothing large enough: every rank solves it all
+            from coupling.pressure.linalg import pcg
+            return pcg(A, b_full, self.ml, rtol, maxiter, to_pa_full, step_tol_pa, first_tol_pa)
+        red = self.reducer
+        lo, hi = self.lo, self.hi
+        b = b_full[lo:hi]
+        to_pa = to_pa_full[lo:hi]
+        rows = self.rows[0]
+        Aloc = rows.A
+        x = np.zeros_like(b)
+        bnorm = math.sqrt(red.sum_scalar(float(np.einsum("i,i->", b, b))))
+        if bnorm == 0.0:
+            return CGResult(self._gather(x), 0, True, 0.0, True, 0.0)
+        r = b.copy()
+        z = self._precondition(r)
+        pe = rows.ext()                            # p with ghost slots, for A p
+        p = pe[:rows.shape[0]]
+        p[:] = z
+        w = np.empty_like(b)
+        rz = red.sum_scalar(float(np.einsum("i,i->", r, z)))
+        rel = 1.0
+        prev = math.inf
+        for k in range(1, maxiter + 1):
+            rows.halo.exchange(pe)
+            Ap = Aloc @ pe
+            pAp = red.sum_scalar(float(np.einsum("i,i->", p, Ap)))
+            if not (pAp > 0.0):
+                return CGResult(self._gather(x), k, False, rel, False, math.inf)
+            alpha = rz / pAp
+            x += np.multiply(p, alpha, out=w)
+            r -= np.multiply(Ap, alpha, out=w)
+            rel = math.sqrt(red.sum_scalar(float(np.einsum("i,i->", r, r)))) / bnorm
+            inc = abs(alpha) * red.max_scalar(float(np.max(np.abs(np.multiply(p, to_pa, out=w), out=w), initial=0.0)))
+            q = min(inc / prev, 0.9) if k > 1 else 0.5
+            err = inc * q / (1.0 - q)
+            if k == 1 and inc <= first_tol_pa:
+                return CGResult(self._gather(x), k, True, rel, True, err)
+            if rel <= rtol or inc <= step_tol_pa:
+                return CGResult(self._gather(x), k, True, rel, False, err)
+            prev = inc
+            z = self._precondition(r)
+            rz_new = red.sum_scalar(float(np.einsum("i,i->", r, z)))
+            p *= rz_new / rz
+            p += z
+            rz = rz_new
+        return CGResult(self._gather(x), maxiter, False, rel, False, math.inf)
+
+    def _gather(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        full = np.empty(int(self._counts.sum()))
+        self.comm.Allgatherv(np.ascontiguousarray(x), [full, self._counts, self._displs, self._mpi.DOUBLE])
+        return full
