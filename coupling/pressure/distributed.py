@@ -321,13 +321,13 @@ class DistributedHierarchy:
 
     # ---------------------------------------------------------------- CG
     def pcg(self, A: sp.csr_matrix, b_full: NDArray[np.float64], rtol: float, maxiter: int,
-            to_pa_full: NDArray[np.float64], step_tol_pa: float, first_tol_pa: float) -> CGResult:
+            to_pa_full: NDArray[np.float64], error_tol_pa: float, first_tol_pa: float) -> CGResult:
         """CG on A x = b (A the finest level's matrix, already ``set_finest``), as
         ``linalg.pcg``: the same stopping rules on the global norms and steps; x is whole on
         every rank (gathered)."""
         if not self.n_distributed:                # nothing large enough: every rank solves it all
             from coupling.pressure.linalg import pcg
-            return pcg(A, b_full, self.ml, rtol, maxiter, to_pa_full, step_tol_pa, first_tol_pa)
+            return pcg(A, b_full, self.ml, rtol, maxiter, to_pa_full, error_tol_pa, first_tol_pa)
         red = self.reducer
         lo, hi = self.lo, self.hi
         b = b_full[lo:hi]
@@ -362,7 +362,7 @@ class DistributedHierarchy:
             err = inc * q / (1.0 - q)
             if k == 1 and inc <= first_tol_pa:
                 return CGResult(self._gather(x), k, True, rel, True, err)
-            if rel <= rtol or inc <= step_tol_pa:
+            if rel <= rtol or err <= error_tol_pa:
                 return CGResult(self._gather(x), k, True, rel, False, err)
             prev = inc
             z = self._precondition(r)

@@ -231,12 +231,15 @@ def vcycle(ml: pyamg.MultilevelSolver, lvl: int, x: NDArray[np.float64], b: NDAr
 
 
 def pcg(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rtol: float, maxiter: int,
-        to_pa: NDArray[np.float64], step_tol_pa: float, first_tol_pa: float) -> CGResult:
+        to_pa: NDArray[np.float64], error_tol_pa: float, first_tol_pa: float) -> CGResult:
     """CG on A x = b preconditioned by one symmetric V-cycle of ``ml``; x0 = 0.
 
-    Stops when ||b - A x|| <= rtol ||b||, or when a CG step changes x by less than
-    ``step_tol_pa`` everywhere (in Pa, through ``to_pa``). If already the FIRST iterate is
-    below ``first_tol_pa`` everywhere, returns at once with ``tiny=True``.
+    Stops when ||b - A x|| <= rtol ||b||, or when the error estimate below (in Pa, through
+    ``to_pa``) is at most ``error_tol_pa``. If already the FIRST iterate is below
+    ``first_tol_pa`` everywhere, returns at once with ``tiny=True``. (Until issue 11's ninth
+    session CG ran until a step was below tol/10 while Newton needed the error below tol/4:
+    1.6 iterations more per interval at full scale, for pressures 0.02 instead of 0.06 Pa
+    from a 0.001 Pa solve at tol 0.1 Pa.)
 
     Returns a CGResult (x, iterations, converged, final relative residual, tiny, error
     estimate [Pa]):
@@ -270,7 +273,7 @@ def pcg(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rt
         err = inc * q / (1.0 - q)
         if k == 1 and inc <= first_tol_pa:
             return CGResult(x, k, True, rel, True, err)
-        if rel <= rtol or inc <= step_tol_pa:
+        if rel <= rtol or err <= error_tol_pa:
             return CGResult(x, k, True, rel, False, err)
         prev = inc
         z = np.zeros_like(b)

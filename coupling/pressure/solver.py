@@ -567,10 +567,10 @@ class PressureSolver:
             if self._dh is not None:           # shared by the ranks: the same result on each
                 self._dh.set_finest(J)
                 x, its, ok, rel, tiny, err = self._dh.pcg(J, b, sp_.linear_rtol, sp_.max_linear_iterations,
-                                                          to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
+                                                          to_pa, 0.25 * sp_.tol_pa, 0.25 * sp_.tol_pa)
             else:
                 x, its, ok, rel, tiny, err = pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
-                                                 to_pa, 0.1 * sp_.tol_pa, 0.25 * sp_.tol_pa)
+                                                 to_pa, 0.25 * sp_.tol_pa, 0.25 * sp_.tol_pa)
             if ok and np.all(np.isfinite(x)):
                 # The residual rate says how good the preconditioner is only when CG ran down
                 # to rtol; a solve stopped early by the Pa step tolerance has a large final
@@ -667,11 +667,24 @@ class PressureSolver:
             # A-posteriori estimate of the error left after this update [Pa]: CG error, plus the
             # two effects the Jacobian leaves out, both bounded through the discrete maximum
             # principle by the storage diagonal: the curvature of P = sqrt(Q) (<= dP^2 / 2P)
-            # and the lagged advective coupling (<= CFL number x dP).
-            dP = float(np.max(np.abs(Pn - P)))
+            # and the lagged advective coupling. The latter leaves the residual r = C_off dP
+            # (C_off: the off-diagonal, inflow part of the advection; dP: this update), whose
+            # correction is at most max_i |r_i| / s_i, s_i >= (storage + outflow)_i / 2P_i the
+            # row sums of the M-matrix J (times P_max/P_min from Q back to P); that is at most
+            # the CFL number x max|dP|, but much less where the fast grains and the large
+            # pressure changes are not in the same cells (it ended a third Newton iteration
+            # early in the full-scale runs, whose bound was 0.37 x 0.3 Pa, issue 11).
+            dPv = Pn - P
+            dP = float(np.max(np.abs(dPv)))
             est = lin_err
             if dt is not None:
-                est += dP * dP / (2.0 * float(np.min(Pn))) + cfl * dP
+                adv = cfl * dP
+                if moving and adv > 0.0:
+                    r_adv = C @ dPv - adv_diag * dPv
+                    sharp = (float(np.max(np.abs(r_adv) / (mcoef + adv_diag)))
+                             * float(np.max(Pn)) / float(np.min(Pn)))
+                    adv = min(adv, sharp)
+                est += dP * dP / (2.0 * float(np.min(Pn))) + adv
             Q, P = Qn, Pn
             stats.newton_iterations = it
             stats.max_update_pa = upd
