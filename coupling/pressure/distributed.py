@@ -194,7 +194,13 @@ class LocalRows:
         if not ((A.indptr is ip or np.array_equal(A.indptr, ip)) and (A.indices is ix or np.array_equal(A.indices, ix))):
             raise ValueError("LocalRows.update: the matrix has another sparsity pattern")
         a, b = self._span
-        self.A = sp.csr_matrix((A.data[a:b], self._indices, self._indptr), shape=self.shape, copy=False)
+        self.update_rows(A.data[a:b])
+
+    def update_rows(self, data: NDArray[np.float64]) -> None:
+        """The rows' new values, in the order of the whole matrix's CSR data (its [a, b) segment)."""
+        if data.shape != (self._span[1] - self._span[0],):
+            raise ValueError(f"LocalRows.update_rows: {data.shape[0]} values for {self._span[1] - self._span[0]} entries")
+        self.A = sp.csr_matrix((data, self._indices, self._indptr), shape=self.shape, copy=False)
 
     def ext(self) -> NDArray[np.float64]:
         """A zero vector with this rank's own values and ghost slots."""
@@ -252,10 +258,12 @@ class DistributedHierarchy:
     with its large levels distributed over the ranks of ``comm``, and CG around it.
 
     Every rank builds the same hierarchy (the same matrix, a deterministic set-up) and keeps
-    its rows of the distributed levels; ``set_finest(J)`` puts the Newton iteration's
-    current matrix on the finest level (the coarse levels keep the Galerkin products of the
-    matrix the hierarchy was built from, as in the serial solve). ``pcg`` has the serial
-    ``linalg.pcg``'s interface and stopping rules and returns the whole solution on every rank.
+    its rows of the distributed levels; ``set_finest(J)`` (the whole matrix) or
+    ``set_finest_rows(J_rows)`` (this rank's rows of it, all columns) puts the Newton
+    iteration's current matrix on the finest level (the coarse levels keep the Galerkin
+    products of the matrix the hierarchy was built from, as in the serial solve). ``pcg``
+    has the serial ``linalg.pcg``'s stopping rules on this rank's rows and returns the whole
+    solution on every rank. At least the finest level must be large enough to distribute.
     """
 
     def __init__(self, ml: Any, comm: Any, reducer: Reducer | None = None,
@@ -271,6 +279,9 @@ class DistributedHierarchy:
         n_dist = 0
         while n_dist < len(levels) - 1 and levels[n_dist].A.shape[0] >= min_rows_per_rank * self.size:
             n_dist += 1
+        if n_dist == 0:
+            raise ValueError(f"DistributedHierarchy: {levels[0].A.shape[0]} unknowns are too few to share "
+                             f"over {self.size} ranks (at least {min_rows_per_rank} per rank)")
         self.n_distributed = n_dist
         self.offsets = [split(levels[k].A.shape[0], self.size) for k in range(n_dist)]
         self.rows = [LocalRows(levels[k].A, self.offsets[k], comm, FINEST_CHAINS if k == 0 else 1)
@@ -285,8 +296,11 @@ class DistributedHierarchy:
         self.lo, self.hi = int(off[self.rank]), int(off[self.rank + 1])
 
     def set_finest(self, J: sp.csr_matrix) -> None:
-        if self.n_distributed:
-            self.rows[0].update(J)
+        self.rows[0].update(J)
+
+    def set_finest_rows(self, J_rows: sp.csr_matrix) -> None:
+        """This rank's rows of the finest level's new matrix (the same pattern, all columns)."""
+        self.rows[0].update_rows(J_rows.data)
 
     # ---------------------------------------------------------------- V-cycle
     def vcycle(self, lvl: int, x: NDArray[np.float64], b: NDArray[np.float64]) -> None:
@@ -320,18 +334,12 @@ class DistributedHierarchy:
         return z[:self.rows[0].shape[0]]
 
     # ---------------------------------------------------------------- CG
-    def pcg(self, A: sp.csr_matrix, b_full: NDArray[np.float64], rtol: float, maxiter: int,
-            to_pa_full: NDArray[np.float64], error_tol_pa: float, first_tol_pa: float) -> CGResult:
-        """CG on A x = b (A the finest level's matrix, already ``set_finest``), as
-        ``linalg.pcg``: the same stopping rules on the global norms and steps; x is whole on
-        every rank (gathered)."""
-        if not self.n_distributed:                # nothing large enough: every rank solves it all
-            from coupling.pressure.linalg import pcg
-            return pcg(A, b_full, self.ml, rtol, maxiter, to_pa_full, error_tol_pa, first_tol_pa)
+    def pcg(self, b: NDArray[np.float64], rtol: float, maxiter: int, to_pa: NDArray[np.float64],
+            error_tol_pa: float, first_tol_pa: float) -> CGResult:
+        """CG on A x = b, A the finest level's matrix (``set_finest``), b and ``to_pa`` this
+        rank's rows [lo, hi), as ``linalg.pcg``: the same stopping rules on the global norms
+        and steps; x is whole on every rank (gathered)."""
         red = self.reducer
-        lo, hi = self.lo, self.hi
-        b = b_full[lo:hi]
-        to_pa = to_pa_full[lo:hi]
         rows = self.rows[0]
         Aloc = rows.A
         x = np.zeros_like(b)

@@ -192,9 +192,23 @@ class PressureSolver:
         self._reducer: Any = None
         self._dh: Any = None
         if comm is not None and comm.Get_size() > 1:
-            from coupling.pressure.distributed import Reducer
+            from coupling.pressure.distributed import MIN_ROWS_PER_RANK, Reducer, split
             self._comm = comm.Dup()          # the solver's messages never meet the caller's
             self._reducer = Reducer(self._comm)
+        # This rank's block of rows (unknowns [lo, hi)): the residual, the Jacobian and the CG
+        # vectors are formed for it alone when the solve is shared (the finest level's block of
+        # distributed.py); all the rows otherwise, and on grids too small to distribute.
+        lo, hi = 0, m
+        if self._comm is not None and m >= MIN_ROWS_PER_RANK * self._comm.Get_size():
+            off = split(m, self._comm.Get_size())
+            lo, hi = int(off[self._comm.Get_rank()]), int(off[self._comm.Get_rank() + 1])
+        self._rows = slice(lo, hi)
+        self._split_rows = (lo, hi) != (0, m)
+        a, b = int(self._indptr[lo]), int(self._indptr[hi])
+        self._gather_rows = self._gather[a:b]
+        self._indptr_rows = (self._indptr[lo:hi + 1] - a).astype(self._indptr.dtype)
+        self._indices_rows = self._indices[a:b]
+        self._slot_diag_rows = self._slot_diag[lo:hi] - a
         # AMG state.
         self._disagreements = 0               # shared solves whose inputs the ranks had apart
         self._ml: pyamg.MultilevelSolver | None = None
@@ -410,8 +424,10 @@ class PressureSolver:
         return phi, kappa
 
     def _diffusion(self, kappa: NDArray[np.float64]
-                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], list[NDArray[np.float64]]]:
-        """CSR data of K, the vector g of boundary terms, and per-cut-face transmissibilities."""
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                              list[NDArray[np.float64]]]:
+        """K's entries (for ``_assemble``) and diagonal, the vector g of boundary terms, and the
+        per-cut-face transmissibilities."""
         geo = self.geometry
         mu = self.params.viscosity_pa_s
         k = kappa.ravel()[geo.cell_of_unknown]
@@ -433,12 +449,12 @@ class PressureSolver:
             diag += np.bincount(cf.unknown, Tb, self._m)
             g += np.bincount(cf.unknown, Tb * p_b * p_b, self._m)
             cut_T.append(Tb)
-        return self._assemble(diag, -T, -T), g, cut_T
+        return np.concatenate((diag, -T, -T)), diag, g, cut_T
 
-    def _assemble(self, diag: NDArray[np.float64], ab: NDArray[np.float64],
-                  ba: NDArray[np.float64]) -> NDArray[np.float64]:
-        """CSR data from the diagonal and the (a, b) and (b, a) entries of the interior faces."""
-        return np.concatenate((diag, ab, ba))[self._gather]
+    def _assemble(self, entries: NDArray[np.float64], rows: bool = True) -> NDArray[np.float64]:
+        """CSR data from ``entries`` = (diagonal, (a, b) and (b, a) entries of the interior
+        faces) concatenated: of this rank's rows (``rows``) or of the whole matrix."""
+        return entries[self._gather_rows] if rows else entries[self._gather]
 
     def _face_sum(self, xa: NDArray[np.float64], xb: NDArray[np.float64], ya: NDArray[np.float64],
                   yb: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -455,12 +471,20 @@ class PressureSolver:
     def _matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
         return sp.csr_matrix((data, self._indices, self._indptr), shape=(self._m, self._m))
 
+    def _row_matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
+        """This rank's rows (all columns) from their CSR data (``_assemble(..., rows=True)``)."""
+        if not self._split_rows:
+            return self._matrix(data)
+        return sp.csr_matrix((data, self._indices_rows, self._indptr_rows),
+                             shape=(self._rows.stop - self._rows.start, self._m))
+
     def _advection(self, phi: NDArray[np.float64], ux: NDArray[np.float64], uy: NDArray[np.float64]
-                   ) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                               list[tuple[NDArray[np.float64], NDArray[np.float64]]]]:
         """Upwind advection of phi P by the solid velocity, as an operator on the unknowns.
 
-        Returns (data, c, cut): CSR data of C in the shared pattern and the constant vector c
+        Returns (entries, diag, c, cut): C's entries (for ``_assemble``) and diagonal in the
+        shared pattern, the constant vector c
         such that the net advective outflow [Pa m^2/s per unit depth] of the active cells is
         C @ P + c, and for each Dirichlet cut list the per-face (coefficient of P_A, constant)
         of the outflow through the cut face. The face velocity is the mean of the two cells'
@@ -490,7 +514,7 @@ class PressureSolver:
             diag += np.bincount(cf.unknown, coef, self._m)
             c += np.bincount(cf.unknown, const, self._m)
             cut.append((coef, const))
-        return self._assemble(diag, -bwd, -fwd), c, cut
+        return np.concatenate((diag, -bwd, -fwd)), diag, c, cut
 
     def _full(self, P_act: NDArray[np.float64]) -> NDArray[np.float64]:
         """Full-grid pressure: active values, boundary pressure in inactive cells."""
@@ -513,9 +537,9 @@ class PressureSolver:
                 cut_adv: list[tuple[NDArray[np.float64], NDArray[np.float64]]] | None = None) -> GasFlux:
         geo = self.geometry
         if cut_T is None:
-            cut_T = self._diffusion(kappa)[2]
+            cut_T = self._diffusion(kappa)[3]
         if cut_adv is None and (np.any(ux) or np.any(uy)):
-            cut_adv = self._advection(phi, ux, uy)[2]
+            cut_adv = self._advection(phi, ux, uy)[3]
         Pf = Pfull.ravel()
         out = {"inlet": 0.0, "rim": 0.0}
         for k, ((cf, p_b), Tb) in enumerate(zip(self._cuts, cut_T)):
@@ -533,24 +557,26 @@ class PressureSolver:
         return GasFlux(inlet_m3_s=inlet, rim_m3_s=rim, inlet_kg_s=inlet * rho_air, rim_kg_s=rim * rho_air)
 
     # ------------------------------------------------------------------ linear algebra
-    def _linear_solve(self, J: sp.csr_matrix, b: NDArray[np.float64], stats: SolveStats,
-                      to_pa: NDArray[np.float64]) -> tuple[NDArray[np.float64], int, bool, float]:
+    def _linear_solve(self, J: sp.csr_matrix, diag: NDArray[np.float64], b: NDArray[np.float64],
+                      stats: SolveStats, to_pa: NDArray[np.float64], full_jacobian: Any = None,
+                      jd: NDArray[np.float64] | None = None) -> tuple[NDArray[np.float64], int, bool, float]:
         """Solve J x = b (x a correction of Q = P^2); ``to_pa`` converts x to Pa (1/(2P)).
 
-        Returns (x, iterations, tiny, error estimate [Pa]): ``tiny`` when the first CG iterate
-        already changes the pressure by less than tol_pa/4 (the Newton iteration has converged).
+        J and b are this rank's rows (all of them unless the solve is shared), ``diag`` the
+        whole diagonal of J, ``full_jacobian(jd)`` the whole J for an AMG set-up. Returns (x of
+        all unknowns, iterations, tiny, error estimate [Pa]): ``tiny`` when the first CG
+        iterate already changes the pressure by less than tol_pa/4 (Newton has converged).
         """
         sp_ = self.solver_params
-        diag = J.diagonal()
-        if not self._rebuild_next and self._ml is not None:
+        if not self._rebuild_next and self._ml is not None and self._ml_diag is not None:
             change = float(np.mean(np.abs(diag - self._ml_diag) / self._ml_diag))
             if change > sp_.amg_rebuild_diagonal_change:
                 self._rebuild_next = True
         for attempt in (0, 1):
             if self._rebuild_next or self._ml is None:
                 ts = time.perf_counter()
-                self._ml = build_hierarchy(J)
-                if self._comm is not None:
+                self._ml = build_hierarchy(full_jacobian(jd) if self._split_rows else J)
+                if self._split_rows:
                     from coupling.pressure.distributed import DistributedHierarchy
                     self._dh = DistributedHierarchy(self._ml, self._comm, self._reducer)
                 self._ml_diag = diag.copy()
@@ -559,15 +585,18 @@ class PressureSolver:
                 stats.hierarchy_rebuilt = True
                 stats.setup_time_s += time.perf_counter() - ts
                 fresh = True
-            else:
+            elif not self._split_rows:
                 # Reuse: the finest level smooths with the CURRENT matrix; the coarse levels keep
                 # the Galerkin products of the matrix the hierarchy was built from.
                 self._ml.levels[0].A = J
                 fresh = False
-            if self._dh is not None:           # shared by the ranks: the same result on each
-                self._dh.set_finest(J)
-                x, its, ok, rel, tiny, err = self._dh.pcg(J, b, sp_.linear_rtol, sp_.max_linear_iterations,
-                                                          to_pa, 0.25 * sp_.tol_pa, 0.25 * sp_.tol_pa)
+            else:
+                fresh = False
+            if self._split_rows:               # shared by the ranks: the same result on each
+                self._dh.set_finest_rows(J)
+                rows = self._rows
+                x, its, ok, rel, tiny, err = self._dh.pcg(b, sp_.linear_rtol, sp_.max_linear_iterations,
+                                                          to_pa[rows], 0.25 * sp_.tol_pa, 0.25 * sp_.tol_pa)
             else:
                 x, its, ok, rel, tiny, err = pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
                                                  to_pa, 0.25 * sp_.tol_pa, 0.25 * sp_.tol_pa)
@@ -590,6 +619,10 @@ class PressureSolver:
             self._rebuild_next = True
         raise AssertionError("unreachable")
 
+    def _max(self, v: float) -> float:
+        """The largest of v over the ranks of a shared solve (v itself otherwise)."""
+        return self._reducer.max_scalar(v) if self._split_rows else v
+
     # ------------------------------------------------------------------ Newton
     def _newton(self, P_start_full: NDArray[np.float64], rho_new: NDArray[np.float64], rho_old: NDArray[np.float64],
                 ux: NDArray[np.float64], uy: NDArray[np.float64], dt: float | None, kind: str, t0: float,
@@ -608,8 +641,10 @@ class PressureSolver:
         else:
             phi_old, _ = self._coefficients(rho_old)
         self._last_phi = phi_new
-        data_K, g, cut_T = self._diffusion(kappa)
-        K = self._matrix(data_K)
+        rows = self._rows                     # this rank's block (all rows when not shared)
+        ent_K, diag_K, g, cut_T = self._diffusion(kappa)
+        data_K = self._assemble(ent_K)
+        K = self._row_matrix(data_K)
         P_old_act = P_start_full.ravel()[act]
         moving = bool(np.any(ux) or np.any(uy))
         if dt is None:
@@ -620,9 +655,8 @@ class PressureSolver:
             store_old = h2 * phi_old.ravel()[act] * P_old_act / dt
         cfl = 0.0
         if moving:
-            data_C, c_adv, cut_adv = self._advection(phi_new, ux, uy)
-            C = self._matrix(data_C)
-            adv_diag = data_C[self._slot_diag]
+            ent_C, adv_diag, c_adv, cut_adv = self._advection(phi_new, ux, uy)
+            C = self._row_matrix(self._assemble(ent_C))
             if dt is not None:
                 # outflow / storage coefficient = |u| dt / h per cell; x2 for the inflow side
                 cfl = 2.0 * float(np.max(adv_diag / mcoef))
@@ -633,12 +667,19 @@ class PressureSolver:
         scale = (norm(g) + norm(store_old) + norm(mcoef * P)) or 1.0
 
         def residual(Qv: NDArray[np.float64], Pv: NDArray[np.float64]) -> NDArray[np.float64]:
-            R = K @ Qv - g
+            """The residual of this rank's rows (Qv, Pv: all unknowns)."""
+            R = K @ Qv - g[rows]
             if dt is not None:
-                R += mcoef * Pv - store_old
+                R += mcoef[rows] * Pv[rows] - store_old[rows]
             if moving:
-                R += C @ Pv + c_adv
+                R += C @ Pv + c_adv[rows]
             return R
+
+        def full_jacobian(jd: NDArray[np.float64]) -> sp.csr_matrix:
+            """The whole Jacobian (for an AMG set-up when only this rank's rows are formed)."""
+            data = self._assemble(ent_K, rows=False)
+            data[self._slot_diag] += jd
+            return self._matrix(data)
 
         converged = False
         for it in range(1, sp_.max_newton_iterations + 1):
@@ -647,9 +688,9 @@ class PressureSolver:
             if moving:
                 jd = jd + adv_diag / (2.0 * P)
             data = data_K.copy()
-            data[self._slot_diag] += jd
-            J = self._matrix(data)
-            dQ, its, tiny, lin_err = self._linear_solve(J, -R, stats, 0.5 / P)
+            data[self._slot_diag_rows] += jd[rows]
+            J = self._row_matrix(data)
+            dQ, its, tiny, lin_err = self._linear_solve(J, diag_K + jd, -R, stats, 0.5 / P, full_jacobian, jd)
             stats.linear_iterations.append(its)
             Qn = Q + dQ
             lam = 1.0
@@ -680,10 +721,9 @@ class PressureSolver:
             if dt is not None:
                 adv = cfl * dP
                 if moving and adv > 0.0:
-                    r_adv = C @ dPv - adv_diag * dPv
-                    sharp = (float(np.max(np.abs(r_adv) / (mcoef + adv_diag)))
-                             * float(np.max(Pn)) / float(np.min(Pn)))
-                    adv = min(adv, sharp)
+                    r_adv = C @ dPv - adv_diag[rows] * dPv[rows]
+                    sharp = self._max(float(np.max(np.abs(r_adv) / (mcoef[rows] + adv_diag[rows]), initial=0.0)))
+                    adv = min(adv, sharp * float(np.max(Pn)) / float(np.min(Pn)))
                 est += dP * dP / (2.0 * float(np.min(Pn))) + adv
             Q, P = Qn, Pn
             stats.newton_iterations = it
@@ -698,7 +738,8 @@ class PressureSolver:
                 f"last pressure update {stats.max_update_pa:.3g} Pa > tol_pa={sp_.tol_pa} "
                 f"(dt_s={dt}, pressure range {float(P.min()):.6g}..{float(P.max()):.6g} Pa)")
         R = residual(Q, P)
-        stats.residual = norm(R) / scale
+        stats.residual = (norm(R) if not self._split_rows
+                          else math.sqrt(self._reducer.sum_scalar(float(np.einsum("i,i->", R, R))))) / scale
         Pfull = self._full(P)
         stats.flux = self._fluxes(Pfull, phi_new, kappa, ux, uy, cut_T, cut_adv)
         if dt is not None:
