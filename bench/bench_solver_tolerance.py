@@ -17,6 +17,11 @@ Two steps:
                      [--overpressure-pa 2000] [--duration-s 0.03] [--skip-s 0.0]
     .venv/bin/python bench/bench_solver_tolerance.py replay DIR
                      [--setting "tol_pa=0.1,linear_rtol=1e-4" ...] [--repeats 1]
+    mpirun -np 2 .venv/bin/python bench/bench_solver_tolerance.py replay DIR ...
+
+Under mpirun the replay's solver is shared by the ranks (PressureSolver(comm=...),
+coupling/pressure/distributed.py: what ``mpirun -np 2 heleshaw run`` does on 2 cores); rank
+0 prints.
 
 Each --setting is one comma-separated list of SolverParams fields over the case's own
 ``[solver]`` (the paper cases: tol_pa = 0.1); the first setting is the reference (default:
@@ -110,6 +115,11 @@ class _PyamgSweeps:
         pyamg.relaxation.relaxation.gauss_seidel(A, x, b, iterations=1, sweep="backward")
 
 
+def _comm():
+    from mpi4py import MPI
+    return MPI.COMM_WORLD if MPI.COMM_WORLD.Get_size() > 1 else None
+
+
 def _replay_once(case, grid, steps, settings: dict):
     import coupling.pressure.solver as solver_mod
     from coupling.pressure import PressureSolver
@@ -125,7 +135,7 @@ def _replay_once(case, grid, steps, settings: dict):
         solver_mod.build_hierarchy = build
     else:
         solver_mod.build_hierarchy = build_hierarchy
-    solver = PressureSolver(grid, case.gas_params(), dataclasses.replace(case.solver, **settings))
+    solver = PressureSolver(grid, case.gas_params(), dataclasses.replace(case.solver, **settings), comm=_comm())
     P = steps["p_in"][0]
     out, newton, cg = [], 0, 0
     t0 = time.perf_counter()
@@ -136,6 +146,8 @@ def _replay_once(case, grid, steps, settings: dict):
         cg += solver.stats.total_linear_iterations
         out.append(P)
     wall = time.perf_counter() - t0
+    if _comm() is not None:
+        wall = _comm().allreduce(wall, op=__import__("mpi4py").MPI.MAX)
     builds = solver._builds
     return wall, newton, cg, builds, np.asarray(out)
 
@@ -166,12 +178,15 @@ def replay(args) -> None:
             wall, newton, cg, builds, P = _replay_once(case, grid, steps, s)
             times[i].append(wall)
             res[i] = (newton, cg, builds, P)
+    if _comm() is not None and _comm().Get_rank() != 0:
+        return
     ref = res[0][3]
     h = grid.h_m
     gref = np.hypot(*np.gradient(ref, h, axis=(1, 2)))
     gscale = float(np.max(gref))
+    ranks = _comm().Get_size() if _comm() is not None else 1
     print(f"{n} intervals from {args.dir} (t = {steps['t'][0]:.4f} .. {steps['t'][-1]:.4f} s), "
-          f"overpressure {dp:.0f} Pa, {args.repeats} repeat(s)")
+          f"overpressure {dp:.0f} Pa, {args.repeats} repeat(s), {ranks} rank(s)")
     print(f"{'setting':42s} {'s/interval':>10s} {'ratio':>6s} {'newton':>7s} {'cg':>6s} {'builds':>6s} "
           f"{'max|dP| Pa':>11s} {'/overp':>8s} {'max|d grad P|/max':>17s}")
     t_ref = float(np.median(times[0]))

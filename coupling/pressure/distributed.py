@@ -380,6 +380,70 @@ class DistributedHierarchy:
             rz = rz_new
         return CGResult(self._gather(x), maxiter, False, rel, False, math.inf)
 
+    def bicgstab(self, b: NDArray[np.float64], rtol: float, maxiter: int, to_pa: NDArray[np.float64],
+                 error_tol_pa: float, first_tol_pa: float) -> CGResult:
+        """``linalg.bicgstab`` on this rank's rows (the finest level's matrix not symmetric),
+        the same stopping rules on the global norms and steps; x whole on every rank."""
+        red = self.reducer
+        rows = self.rows[0]
+        Aloc = rows.A
+        own = rows.shape[0]
+
+        def dot(a: NDArray[np.float64], c: NDArray[np.float64]) -> float:
+            return red.sum_scalar(float(np.einsum("i,i->", a, c)))
+
+        def matvec(u: NDArray[np.float64]) -> NDArray[np.float64]:
+            ue = rows.ext()
+            ue[:own] = u
+            rows.halo.exchange(ue)
+            return Aloc @ ue
+
+        x = np.zeros_like(b)
+        bnorm = math.sqrt(dot(b, b))
+        if bnorm == 0.0:
+            return CGResult(self._gather(x), 0, True, 0.0, True, 0.0)
+        r = b.copy()
+        rh = b.copy()
+        p = np.zeros_like(b)
+        v = np.zeros_like(b)
+        rho = alpha = omega = 1.0
+        rel = 1.0
+        prev = math.inf
+        for k in range(1, maxiter // 2 + 1):
+            rho_new = dot(rh, r)
+            if rho_new == 0.0 or omega == 0.0:
+                return CGResult(self._gather(x), 2 * k, False, rel, False, math.inf)
+            beta = (rho_new / rho) * (alpha / omega)
+            p -= omega * v
+            p *= beta
+            p += r
+            ph = self._precondition(p)
+            v = matvec(ph)
+            rv = dot(rh, v)
+            if rv == 0.0:
+                return CGResult(self._gather(x), 2 * k, False, rel, False, math.inf)
+            alpha = rho_new / rv
+            s_ = r - alpha * v
+            sh = self._precondition(s_)
+            t = matvec(sh)
+            ts_tt = red.sum(np.array([float(np.einsum("i,i->", t, s_)), float(np.einsum("i,i->", t, t))]))
+            omega = float(ts_tt[0] / ts_tt[1]) if ts_tt[1] > 0.0 else 0.0
+            dx = alpha * ph
+            dx += omega * sh
+            x += dx
+            r = s_ - omega * t
+            rho = rho_new
+            rel = math.sqrt(dot(r, r)) / bnorm
+            inc = red.max_scalar(float(np.max(np.abs(dx * to_pa), initial=0.0)))
+            q = min(inc / prev, 0.9) if k > 1 else 0.5
+            err = inc * q / (1.0 - q)
+            if k == 1 and inc <= first_tol_pa:
+                return CGResult(self._gather(x), 2 * k, True, rel, True, err)
+            if rel <= rtol or err <= error_tol_pa:
+                return CGResult(self._gather(x), 2 * k, True, rel, False, err)
+            prev = inc
+        return CGResult(self._gather(x), maxiter, False, rel, False, math.inf)
+
     def _gather(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         full = np.empty(int(self._counts.sum()))
         self.comm.Allgatherv(np.ascontiguousarray(x), [full, self._counts, self._displs, self._mpi.DOUBLE])

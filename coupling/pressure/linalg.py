@@ -40,7 +40,7 @@ try:
 except ImportError:               # a checkout whose extension was never built: said on first use
     _gs = None  # type: ignore[assignment]
 
-__all__ = ["CGResult", "GaussSeidel", "build_hierarchy", "norm", "pcg", "vcycle"]
+__all__ = ["CGResult", "GaussSeidel", "bicgstab", "build_hierarchy", "norm", "pcg", "vcycle"]
 
 # Rows of the finest level visited in this many interleaved blocks (see _gs.c): the finest
 # level is the grid in row-major order, where 2-4 blocks overlap their dependency chains
@@ -228,6 +228,62 @@ def vcycle(ml: pyamg.MultilevelSolver, lvl: int, x: NDArray[np.float64], b: NDAr
         vcycle(ml, lvl + 1, cx, cb)
     x += level.P @ cx
     level.smoother.backward(A, x, b)
+
+
+def bicgstab(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rtol: float, maxiter: int,
+             to_pa: NDArray[np.float64], error_tol_pa: float, first_tol_pa: float) -> CGResult:
+    """BiCGStab on A x = b (A not symmetric: the Newton Jacobian with the advection's inflow
+    coupling), right-preconditioned by one V-cycle of ``ml`` (built from the symmetric part:
+    any fixed preconditioner will do); x0 = 0. The stopping rules and the error estimate of
+    ``pcg``, on the steps of whole BiCGStab iterations. ``iterations`` counts V-cycles (two
+    per iteration), so that it compares with CG's."""
+    x = np.zeros_like(b)
+    bnorm = math.sqrt(_dot(b, b))
+    if bnorm == 0.0:
+        return CGResult(x, 0, True, 0.0, True, 0.0)
+    r = b.copy()
+    rh = b.copy()                 # the shadow residual
+    p = np.zeros_like(b)
+    v = np.zeros_like(b)
+    rho = alpha = omega = 1.0
+    rel = 1.0
+    prev = math.inf
+    for k in range(1, maxiter // 2 + 1):
+        rho_new = _dot(rh, r)
+        if rho_new == 0.0 or omega == 0.0:
+            return CGResult(x, 2 * k, False, rel, False, math.inf)
+        beta = (rho_new / rho) * (alpha / omega)
+        p -= omega * v
+        p *= beta
+        p += r
+        ph = np.zeros_like(b)
+        vcycle(ml, 0, ph, p)
+        v = A @ ph
+        rv = _dot(rh, v)
+        if rv == 0.0:
+            return CGResult(x, 2 * k, False, rel, False, math.inf)
+        alpha = rho_new / rv
+        s_ = r - alpha * v
+        sh = np.zeros_like(b)
+        vcycle(ml, 0, sh, s_)
+        t = A @ sh
+        tt = _dot(t, t)
+        omega = _dot(t, s_) / tt if tt > 0.0 else 0.0
+        dx = alpha * ph
+        dx += omega * sh
+        x += dx
+        r = s_ - omega * t
+        rho = rho_new
+        rel = math.sqrt(_dot(r, r)) / bnorm
+        inc = float(np.max(np.abs(dx * to_pa)))
+        q = min(inc / prev, 0.9) if k > 1 else 0.5
+        err = inc * q / (1.0 - q)
+        if k == 1 and inc <= first_tol_pa:
+            return CGResult(x, 2 * k, True, rel, True, err)
+        if rel <= rtol or err <= error_tol_pa:
+            return CGResult(x, 2 * k, True, rel, False, err)
+        prev = inc
+    return CGResult(x, maxiter, False, rel, False, math.inf)
 
 
 def pcg(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rtol: float, maxiter: int,

@@ -19,10 +19,10 @@ Discretisation
 - Advection flux phi P u.n through each face, upwind, u_f the mean of the two cells.
 - Backward Euler in time: h^2 (phi' P' - phi P)/dt + adv(P') + K Q' - g = 0, phi' from the
   new solid fraction, phi from the old one.
-- Newton in Q: the Jacobian K + diag(h^2 phi'/(2 dt P) + advective outflow/(2P)) is symmetric
-  positive definite (the off-diagonal advection coupling, smaller than diffusion by the cell
-  Peclet number ~1e-5, is left to the iteration); linear solves by CG preconditioned with a
-  pyamg smoothed-aggregation hierarchy, reused across steps.
+- Newton in Q with the whole Jacobian K + diag(h^2 phi'/(2 dt P)) + C diag(1/2P) but the
+  curvature of sqrt: symmetric positive definite without solid motion (CG), not symmetric with
+  it (the advection's inflow coupling: BiCGStab); both preconditioned by one V-cycle of a
+  pyamg smoothed-aggregation hierarchy of its symmetric part, reused across steps.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from coupling.errors import NumericalError
 from coupling.grid import CellGrid
 from coupling.geometry import boundary_geometry, domain_area_fraction, interpolate_cell_field
-from coupling.pressure.linalg import build_hierarchy, norm, pcg
+from coupling.pressure.linalg import bicgstab, build_hierarchy, norm, pcg
 from coupling.pressure.params import GasParams, InvalidInputError, SolverParams
 from coupling.pressure.permeability import carman_kozeny
 
@@ -72,11 +72,12 @@ class GasFlux:
 class SolveStats:
     """What the last ``step`` or ``steady`` did.
 
-    ``newton_iterations``; ``linear_iterations`` (CG iterations of each Newton iteration);
+    ``newton_iterations``; ``linear_iterations`` (V-cycles of each Newton iteration's linear
+    solve: CG's iterations, or twice BiCGStab's);
     ``hierarchy_rebuilt`` (an AMG setup happened in this solve); ``hierarchy_builds`` (total
     since construction); ``max_update_pa`` (largest pressure change of the last Newton
     iteration); ``error_estimate_pa`` (estimated pressure error left after the last Newton
-    iteration: CG error + sqrt curvature + lagged advection; Newton stops when this or the
+    iteration: the linear solve's error + the sqrt curvature; Newton stops when this or the
     update is below ``SolverParams.tol_pa``);
     ``residual`` (final nonlinear residual, 2-norm relative to the norm of the storage and
     boundary terms); ``setup_time_s`` (AMG setups), ``solve_time_s`` (whole call);
@@ -103,6 +104,10 @@ class SolveStats:
     @property
     def total_linear_iterations(self) -> int:
         return int(sum(self.linear_iterations))
+
+
+#: The share of tol_pa that BiCGStab's error estimate may take (CG's: 1/4).
+BICGSTAB_ERROR_SHARE = 0.125
 
 
 class PressureSolver:
@@ -559,11 +564,13 @@ class PressureSolver:
     # ------------------------------------------------------------------ linear algebra
     def _linear_solve(self, J: sp.csr_matrix, diag: NDArray[np.float64], b: NDArray[np.float64],
                       stats: SolveStats, to_pa: NDArray[np.float64], full_jacobian: Any = None,
-                      jd: NDArray[np.float64] | None = None) -> tuple[NDArray[np.float64], int, bool, float]:
+                      jd: NDArray[np.float64] | None = None,
+                      symmetric: bool = True) -> tuple[NDArray[np.float64], int, bool, float]:
         """Solve J x = b (x a correction of Q = P^2); ``to_pa`` converts x to Pa (1/(2P)).
 
         J and b are this rank's rows (all of them unless the solve is shared), ``diag`` the
-        whole diagonal of J, ``full_jacobian(jd)`` the whole J for an AMG set-up. Returns (x of
+        whole diagonal of J, ``full_jacobian(jd)`` the whole symmetric part of J (diffusion,
+        storage, advective outflow) for an AMG set-up; ``symmetric``: CG, else BiCGStab. Returns (x of
         all unknowns, iterations, tiny, error estimate [Pa]): ``tiny`` when the first CG
         iterate already changes the pressure by less than tol_pa/4 (Newton has converged).
         """
@@ -575,7 +582,7 @@ class PressureSolver:
         for attempt in (0, 1):
             if self._rebuild_next or self._ml is None:
                 ts = time.perf_counter()
-                self._ml = build_hierarchy(full_jacobian(jd) if self._split_rows else J)
+                self._ml = build_hierarchy(J if symmetric and not self._split_rows else full_jacobian(jd))
                 if self._split_rows:
                     from coupling.pressure.distributed import DistributedHierarchy
                     self._dh = DistributedHierarchy(self._ml, self._comm, self._reducer)
@@ -592,14 +599,19 @@ class PressureSolver:
                 fresh = False
             else:
                 fresh = False
+            # BiCGStab's error estimate (from its irregular steps) read about 2x low against a
+            # 0.001 Pa solve at full scale: it gets half the share of the tolerance
+            etol = (0.25 if symmetric else BICGSTAB_ERROR_SHARE) * sp_.tol_pa
             if self._split_rows:               # shared by the ranks: the same result on each
                 self._dh.set_finest_rows(J)
                 rows = self._rows
-                x, its, ok, rel, tiny, err = self._dh.pcg(b, sp_.linear_rtol, sp_.max_linear_iterations,
-                                                          to_pa[rows], 0.25 * sp_.tol_pa, 0.25 * sp_.tol_pa)
+                solve = self._dh.pcg if symmetric else self._dh.bicgstab
+                x, its, ok, rel, tiny, err = solve(b, sp_.linear_rtol, sp_.max_linear_iterations,
+                                                   to_pa[rows], etol, 0.25 * sp_.tol_pa)
             else:
-                x, its, ok, rel, tiny, err = pcg(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
-                                                 to_pa, 0.25 * sp_.tol_pa, 0.25 * sp_.tol_pa)
+                solve_s = pcg if symmetric else bicgstab
+                x, its, ok, rel, tiny, err = solve_s(J, b, self._ml, sp_.linear_rtol, sp_.max_linear_iterations,
+                                                     to_pa, etol, 0.25 * sp_.tol_pa)
             if ok and np.all(np.isfinite(x)):
                 # The residual rate says how good the preconditioner is only when CG ran down
                 # to rtol; a solve stopped early by the Pa step tolerance has a large final
@@ -618,10 +630,6 @@ class PressureSolver:
                     f"{sp_.max_linear_iterations} iterations (relative residual {rel:.3g}) with a fresh AMG hierarchy")
             self._rebuild_next = True
         raise AssertionError("unreachable")
-
-    def _max(self, v: float) -> float:
-        """The largest of v over the ranks of a shared solve (v itself otherwise)."""
-        return self._reducer.max_scalar(v) if self._split_rows else v
 
     # ------------------------------------------------------------------ Newton
     def _newton(self, P_start_full: NDArray[np.float64], rho_new: NDArray[np.float64], rho_old: NDArray[np.float64],
@@ -653,13 +661,10 @@ class PressureSolver:
         else:
             mcoef = h2 * phi_new.ravel()[act] / dt
             store_old = h2 * phi_old.ravel()[act] * P_old_act / dt
-        cfl = 0.0
         if moving:
             ent_C, adv_diag, c_adv, cut_adv = self._advection(phi_new, ux, uy)
-            C = self._row_matrix(self._assemble(ent_C))
-            if dt is not None:
-                # outflow / storage coefficient = |u| dt / h per cell; x2 for the inflow side
-                cfl = 2.0 * float(np.max(adv_diag / mcoef))
+            data_C = self._assemble(ent_C)
+            C = self._row_matrix(data_C)
         else:
             cut_adv = None
         P = P_old_act.copy() if guess is None else guess.copy()
@@ -689,8 +694,17 @@ class PressureSolver:
                 jd = jd + adv_diag / (2.0 * P)
             data = data_K.copy()
             data[self._slot_diag_rows] += jd[rows]
+            if moving:
+                # The whole advection in the Jacobian: d(C P)/dQ = C diag(1/2P), its inflow
+                # (off-diagonal) part too; J is then not symmetric and is solved by BiCGStab.
+                # Left out (as until the ninth session), it made Newton converge linearly at the
+                # cell CFL rate and cost 2-3 iterations per interval at full scale.
+                off = data_C * (0.5 / P)[self._indices_rows]
+                off[self._slot_diag_rows] = 0.0           # the diagonal is in jd already
+                data += off
             J = self._row_matrix(data)
-            dQ, its, tiny, lin_err = self._linear_solve(J, diag_K + jd, -R, stats, 0.5 / P, full_jacobian, jd)
+            dQ, its, tiny, lin_err = self._linear_solve(J, diag_K + jd, -R, stats, 0.5 / P, full_jacobian, jd,
+                                                        symmetric=not moving)
             stats.linear_iterations.append(its)
             Qn = Q + dQ
             lam = 1.0
@@ -705,26 +719,14 @@ class PressureSolver:
             upd = float(np.max(np.abs(Pn - P)))
             if not math.isfinite(upd):
                 raise NumericalError(f"pressure solver ({kind}): the pressure became non-finite at Newton iteration {it}")
-            # A-posteriori estimate of the error left after this update [Pa]: CG error, plus the
-            # two effects the Jacobian leaves out, both bounded through the discrete maximum
-            # principle by the storage diagonal: the curvature of P = sqrt(Q) (<= dP^2 / 2P)
-            # and the lagged advective coupling. The latter leaves the residual r = C_off dP
-            # (C_off: the off-diagonal, inflow part of the advection; dP: this update), whose
-            # correction is at most max_i |r_i| / s_i, s_i >= (storage + outflow)_i / 2P_i the
-            # row sums of the M-matrix J (times P_max/P_min from Q back to P); that is at most
-            # the CFL number x max|dP|, but much less where the fast grains and the large
-            # pressure changes are not in the same cells (it ended a third Newton iteration
-            # early in the full-scale runs, whose bound was 0.37 x 0.3 Pa, issue 11).
-            dPv = Pn - P
-            dP = float(np.max(np.abs(dPv)))
+            # A-posteriori estimate of the error left after this update [Pa]: the linear
+            # solver's error plus what the Jacobian leaves out, the curvature of P = sqrt(Q),
+            # bounded through the discrete maximum principle by the storage diagonal (J is an
+            # M-matrix plus a positive diagonal): dP^2 / 2P.
+            dP = upd
             est = lin_err
             if dt is not None:
-                adv = cfl * dP
-                if moving and adv > 0.0:
-                    r_adv = C @ dPv - adv_diag[rows] * dPv[rows]
-                    sharp = self._max(float(np.max(np.abs(r_adv) / (mcoef[rows] + adv_diag[rows]), initial=0.0)))
-                    adv = min(adv, sharp * float(np.max(Pn)) / float(np.min(Pn)))
-                est += dP * dP / (2.0 * float(np.min(Pn))) + adv
+                est += dP * dP / (2.0 * float(np.min(Pn)))
             Q, P = Qn, Pn
             stats.newton_iterations = it
             stats.max_update_pa = upd

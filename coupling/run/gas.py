@@ -84,7 +84,8 @@ def gas_step(solver, pressure, fields, fields_old, dt_s, solid_motion=True):
 
 
 class SyncPressure:
-    """P(t_k) solved on rank 0 when interval k has ended; the drag of interval k+1 uses it."""
+    """P(t_k) solved on rank 0 (or, ``shared``, by every rank together) when interval k has
+    ended; the drag of interval k+1 uses it."""
 
     def __init__(self, solver, comm, timers, gas: GasBudget | None = None, solid_motion: bool = True,
                  shared: bool = False):

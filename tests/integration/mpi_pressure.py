@@ -122,5 +122,16 @@ check(shared._disagreements == 1, f"the disagreement was seen: {shared._disagree
 every = comm.allgather(P1)
 check(all(np.array_equal(every[0], p) for p in every), "after a disagreement every rank has rank 0's pressure")
 
+# 5. A solve that fails, fails on every rank with the same message (no rank left waiting).
+from coupling.errors import NumericalError  # noqa: E402
+strict = PressureSolver(grid, params, SolverParams(tol_pa=1e-12, max_newton_iterations=1), comm=comm)
+try:
+    strict.step(strict.initial_pressure(), rho, ux, uy, 5e-4)
+    msg = None
+except NumericalError as exc:
+    msg = str(exc)
+check(msg is not None and "did not converge in 1 iterations" in msg, f"the failure is reported: {msg!r}")
+check(all(m == msg for m in comm.allgather(msg)), "every rank reports the same failure")
+
 if rank == 0:
     print(f"OK {size} ranks, {dh.n_distributed} distributed levels, shared vs serial {worst:.2e} Pa")

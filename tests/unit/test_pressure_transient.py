@@ -200,3 +200,57 @@ def test_gas_blind_to_solid_motion_sees_no_compaction():
         got[seen] = P[act]
     assert np.allclose(got[False], params.p_atm_pa, rtol=1e-12, atol=0)
     assert np.min(got[True]) > params.p_atm_pa * 1.05     # the compaction overpressure, switched on
+
+
+def test_newton_with_the_whole_advection_converges_in_one_iteration_to_the_tolerance():
+    """The Jacobian holds the advection's inflow coupling too (BiCGStab solves it): with the
+    solid moving fast (cell CFL ~0.2) from a developed pressure, one Newton iteration per
+    step reaches tol_pa, the pressure within tol_pa of a solve 1000x tighter. (With the
+    inflow coupling left out, as before the ninth session, Newton converged at the CFL rate.)"""
+    params = GasParams(overpressure_pa=2000.0)
+    grid = CellGrid(r_in_m=R_IN, r_out_m=R_OUT, h_m=R_OUT / 40)
+    tol = 0.05
+    loose = PressureSolver(grid, params, SolverParams(tol_pa=tol))
+    tight = PressureSolver(grid, params, SolverParams(tol_pa=tol / 1000, linear_rtol=1e-12))
+    rho, _, _ = moving_blob(grid, 0.0)
+    Pl = loose.steady(rho)
+    Pt = tight.steady(rho)
+    dt = 1e-4
+    v = (2.0, 0.75)
+    newton = []
+    for k in range(1, 8):
+        rho_new, ux, uy = moving_blob(grid, k * dt, v=v)
+        Pl = loose.step(Pl, rho_new, ux, uy, dt, solid_fraction_old_2d=rho)
+        Pt = tight.step(Pt, rho_new, ux, uy, dt, solid_fraction_old_2d=rho)
+        newton.append(loose.stats.newton_iterations)
+        assert float(np.max(np.abs(Pl - Pt))) <= tol, k
+        rho = rho_new
+    assert 2.0 * math.hypot(*v) * dt / grid.h_m > 0.15      # the cell CFL number of the blob
+    # the first step starts from P^n, the second extrapolates the jump of the first
+    assert max(newton[2:]) == 1, newton
+
+
+def test_bicgstab_solves_a_nonsymmetric_system():
+    from scipy.sparse.linalg import spsolve
+
+    from coupling.pressure.linalg import bicgstab, build_hierarchy
+    rng = np.random.default_rng(4)
+    n = 30
+    idx = np.arange(n * n).reshape(n, n)
+    rows, cols, vals = [], [], []
+    for a, b in ((idx[:, :-1], idx[:, 1:]), (idx[:-1, :], idx[1:, :])):
+        t = rng.uniform(0.5, 2.0, a.size)
+        u = rng.uniform(0.0, 0.3, a.size)            # upwind advection a -> b
+        rows += [a.ravel(), b.ravel()]
+        cols += [b.ravel(), a.ravel()]
+        vals += [-t, -(t + u)]
+    import scipy.sparse as sp
+    off = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n * n,) * 2)
+    diag = -np.asarray(off.sum(axis=0)).ravel() + rng.uniform(0.05, 0.2, n * n)
+    A = (off + sp.diags(diag)).tocsr()
+    sym = (0.5 * (A + A.T)).tocsr()
+    b = rng.normal(size=n * n)
+    res = bicgstab(A, b, build_hierarchy(sym), 1e-12, 200, np.ones(n * n), 0.0, -1.0)
+    x = spsolve(A.tocsc(), b)
+    assert res.converged and np.allclose(res.x, x, rtol=0, atol=1e-9 * np.max(np.abs(x)))
+    assert res.iterations <= 40
