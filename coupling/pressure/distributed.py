@@ -255,7 +255,7 @@ class LocalTransfer:
 
 class DistributedHierarchy:
     """The V-cycle of a pyamg hierarchy ``ml`` (coupling/pressure/linalg.build_hierarchy)
-    with its large levels distributed over the ranks of ``comm``, and CG around it.
+    with its large levels distributed over the ranks of ``comm``, and CG and BiCGStab around it.
 
     Every rank builds the same hierarchy (the same matrix, a deterministic set-up) and keeps
     its rows of the distributed levels; ``set_finest(J)`` (the whole matrix) or

@@ -583,6 +583,8 @@ class PressureSolver:
             if self._rebuild_next or self._ml is None:
                 ts = time.perf_counter()
                 self._ml = build_hierarchy(J if symmetric and not self._split_rows else full_jacobian(jd))
+                if not self._split_rows:
+                    self._ml.levels[0].A = J   # the finest level smooths with the matrix solved
                 if self._split_rows:
                     from coupling.pressure.distributed import DistributedHierarchy
                     self._dh = DistributedHierarchy(self._ml, self._comm, self._reducer)
