@@ -683,7 +683,8 @@ class PressureSolver:
             return R
 
         def full_jacobian(jd: NDArray[np.float64]) -> sp.csr_matrix:
-            """The whole Jacobian (for an AMG set-up when only this rank's rows are formed)."""
+            """The whole Jacobian without the advection's inflow coupling (its symmetric part:
+            diffusion, storage and outflow on the diagonal ``jd``), for an AMG set-up."""
             data = self._assemble(ent_K, rows=False)
             data[self._slot_diag] += jd
             return self._matrix(data)
