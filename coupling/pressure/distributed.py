@@ -1,5 +1,5 @@
 """The pressure solve shared by the MPI ranks (issue 11): the linear solves of the Newton
-iteration (CG and the V-cycle's large levels) distributed over the ranks' cores.
+iteration (CG or BiCGStab, and the V-cycle's large levels) distributed over the ranks' cores.
 
 Why. Under ``mpirun -np N`` with as many ranks as cores, no core is free to solve the pressure
 beside LIGGGHTS, and rank 0 solving alone made every other rank wait for it (at full scale,
@@ -7,20 +7,23 @@ beside LIGGGHTS, and rank 0 solving alone made every other rank wait for it (at 
 
 What is shared, and what is not.
 
-- Distributed: CG and the V-cycle on the levels with at least ``MIN_ROWS_PER_RANK`` unknowns
-  per rank (at full scale the finest level, 159 036 unknowns, and the first aggregate level,
-  27 346). Each rank owns one contiguous block of each such level's unknowns (equal counts);
-  on the finest level these are bands of grid rows (the unknowns are the cells in row-major
-  order), on the aggregate levels pyamg's aggregate order, which follows the rows too (the
-  two halves of the finest level's rows share 304 of the 27 346 aggregates). A rank keeps
-  its rows of the level's matrix with the columns renumbered: its own unknowns first, then
-  the "ghost" unknowns of its neighbours that its rows reference, whose values it receives
-  before every product (``Halo``).
-- Replicated: the Newton iteration around the linear solves (assembly, residual, update,
-  stopping) and the AMG set-up run on every rank from the same fields (the deposit's sums are
-  added on every rank), and every rank holds the whole correction after each CG solve
-  (gathered), so every rank holds the same pressure. The small coarse levels are replicated too:
-  their cost is a fraction of a level's, their distribution would cost messages.
+- Distributed: CG, BiCGStab (the Jacobian with the solid moving is not symmetric) and the
+  V-cycle on the levels with at least ``MIN_ROWS_PER_RANK`` unknowns per rank (at full
+  scale the finest level, 159 036 unknowns, and the first aggregate level, 27 346). Each
+  rank owns one contiguous block of each such level's unknowns (equal counts); on the
+  finest level these are bands of grid rows (the unknowns are the cells in row-major order),
+  on the aggregate levels pyamg's aggregate order, which follows the rows too (the two halves
+  of the finest level's rows share 304 of the 27 346 aggregates). A rank keeps its rows of
+  the level's matrix with the columns renumbered: its own unknowns first, then the "ghost"
+  unknowns of its neighbours that its rows reference, whose values it receives before every
+  product (``Halo``).
+- Replicated: the Newton iteration around the linear solves (the assembly on the whole
+  grid, the update and its stopping; only the residual and the Jacobian's rows are each
+  rank's own, coupling/pressure/solver.py) and the AMG set-up run on every rank from the
+  same fields (the deposit's sums are added on every rank), and every rank holds the whole
+  correction after each linear solve (gathered), so every rank holds the same pressure. The
+  small coarse levels are replicated too: their cost is a fraction of a level's, their
+  distribution would cost messages.
 - Reductions every rank agrees on to the bit (``Reducer``): with 2 ranks MPI's sum is a + b
   on one rank and b + a on the other, equal in IEEE arithmetic; with more, the sum is formed
   on rank 0 and broadcast. The ranks' CG and Newton decisions therefore agree, and no rank
