@@ -1,6 +1,7 @@
 """The pressure solver's linear algebra: a smoothed-aggregation AMG hierarchy (pyamg) and
-CG preconditioned by one symmetric V-cycle of it, with the Pa-based stopping rules the Newton
-iteration of coupling/pressure/solver.py needs.
+CG preconditioned by one symmetric V-cycle of it (BiCGStab for the Jacobian of a moving
+solid, which is not symmetric), with the Pa-based stopping rules the Newton iteration of
+coupling/pressure/solver.py needs. The same, shared by MPI ranks: distributed.py.
 
 Why our own CG and V-cycle rather than ``pyamg.krylov.cg`` with ``ml.aspreconditioner()``,
 measured side by side (bench/bench_linalg.py: the Newton systems of the full-scale grid,
