@@ -42,14 +42,14 @@ duplicates so that its messages never meet the driver's).
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from coupling.pressure.linalg import FINEST_CHAINS, CGResult, GaussSeidel, vcycle
+from coupling.pressure.linalg import (FINEST_CHAINS, CGResult, GaussSeidel, KrylovOps, bicgstab_loop,
+                                     cg_loop, vcycle)
 
 __all__ = ["DistributedHierarchy", "Halo", "MIN_ROWS_PER_RANK", "Reducer", "split"]
 
@@ -336,116 +336,42 @@ class DistributedHierarchy:
         self.vcycle(0, z, r)
         return z[:self.rows[0].shape[0]]
 
-    # ---------------------------------------------------------------- CG
-    def pcg(self, b: NDArray[np.float64], rtol: float, maxiter: int, to_pa: NDArray[np.float64],
-            error_tol_pa: float, first_tol_pa: float) -> CGResult:
-        """CG on A x = b, A the finest level's matrix (``set_finest``), b and ``to_pa`` this
-        rank's rows [lo, hi), as ``linalg.pcg``: the same stopping rules on the global norms
-        and steps; x is whole on every rank (gathered)."""
+    # ---------------------------------------------------------------- CG, BiCGStab
+    def _ops(self) -> KrylovOps:
+        """The finest level's system on this rank's rows: products with the ghosts exchanged,
+        dots and maxima reduced over the ranks (linalg.cg_loop and bicgstab_loop run on it)."""
         red = self.reducer
         rows = self.rows[0]
-        Aloc = rows.A
-        x = np.zeros_like(b)
-        bnorm = math.sqrt(red.sum_scalar(float(np.einsum("i,i->", b, b))))
-        if bnorm == 0.0:
-            return CGResult(self._gather(x), 0, True, 0.0, True, 0.0)
-        r = b.copy()
-        z = self._precondition(r)
-        pe = rows.ext()                            # p with ghost slots, for A p
-        p = pe[:rows.shape[0]]
-        p[:] = z
-        w = np.empty_like(b)
-        rz = red.sum_scalar(float(np.einsum("i,i->", r, z)))
-        rel = 1.0
-        prev = math.inf
-        for k in range(1, maxiter + 1):
-            rows.halo.exchange(pe)
-            Ap = Aloc @ pe
-            pAp = red.sum_scalar(float(np.einsum("i,i->", p, Ap)))
-            if not (pAp > 0.0):
-                return CGResult(self._gather(x), k, False, rel, False, math.inf)
-            alpha = rz / pAp
-            x += np.multiply(p, alpha, out=w)
-            r -= np.multiply(Ap, alpha, out=w)
-            rel = math.sqrt(red.sum_scalar(float(np.einsum("i,i->", r, r)))) / bnorm
-            inc = abs(alpha) * red.max_scalar(float(np.max(np.abs(np.multiply(p, to_pa, out=w), out=w), initial=0.0)))
-            q = min(inc / prev, 0.9) if k > 1 else 0.5
-            err = inc * q / (1.0 - q)
-            if k == 1 and inc <= first_tol_pa:
-                return CGResult(self._gather(x), k, True, rel, True, err)
-            if rel <= rtol or err <= error_tol_pa:
-                return CGResult(self._gather(x), k, True, rel, False, err)
-            prev = inc
-            z = self._precondition(r)
-            rz_new = red.sum_scalar(float(np.einsum("i,i->", r, z)))
-            p *= rz_new / rz
-            p += z
-            rz = rz_new
-        return CGResult(self._gather(x), maxiter, False, rel, False, math.inf)
-
-    def bicgstab(self, b: NDArray[np.float64], rtol: float, maxiter: int, to_pa: NDArray[np.float64],
-                 error_tol_pa: float, first_tol_pa: float) -> CGResult:
-        """``linalg.bicgstab`` on this rank's rows (the finest level's matrix not symmetric),
-        the same stopping rules on the global norms and steps; x whole on every rank."""
-        red = self.reducer
-        rows = self.rows[0]
-        Aloc = rows.A
         own = rows.shape[0]
+        ue = rows.ext()                            # u with ghost slots, for A u
+
+        def matvec(u: NDArray[np.float64]) -> NDArray[np.float64]:
+            ue[:own] = u
+            rows.halo.exchange(ue)
+            return rows.A @ ue
 
         def dot(a: NDArray[np.float64], c: NDArray[np.float64]) -> float:
             return red.sum_scalar(float(np.einsum("i,i->", a, c)))
 
-        def matvec(u: NDArray[np.float64]) -> NDArray[np.float64]:
-            ue = rows.ext()
-            ue[:own] = u
-            rows.halo.exchange(ue)
-            return Aloc @ ue
+        def amax(v: NDArray[np.float64]) -> float:
+            return red.max_scalar(float(np.max(v, initial=0.0)))
 
-        x = np.zeros_like(b)
-        bnorm = math.sqrt(dot(b, b))
-        if bnorm == 0.0:
-            return CGResult(self._gather(x), 0, True, 0.0, True, 0.0)
-        r = b.copy()
-        rh = b.copy()
-        p = np.zeros_like(b)
-        v = np.zeros_like(b)
-        rho = alpha = omega = 1.0
-        rel = 1.0
-        prev = math.inf
-        for k in range(1, maxiter // 2 + 1):
-            rho_new = dot(rh, r)
-            if rho_new == 0.0 or omega == 0.0:
-                return CGResult(self._gather(x), 2 * k, False, rel, False, math.inf)
-            beta = (rho_new / rho) * (alpha / omega)
-            p -= omega * v
-            p *= beta
-            p += r
-            ph = self._precondition(p)
-            v = matvec(ph)
-            rv = dot(rh, v)
-            if rv == 0.0:
-                return CGResult(self._gather(x), 2 * k, False, rel, False, math.inf)
-            alpha = rho_new / rv
-            s_ = r - alpha * v
-            sh = self._precondition(s_)
-            t = matvec(sh)
-            ts_tt = red.sum(np.array([float(np.einsum("i,i->", t, s_)), float(np.einsum("i,i->", t, t))]))
-            omega = float(ts_tt[0] / ts_tt[1]) if ts_tt[1] > 0.0 else 0.0
-            dx = alpha * ph
-            dx += omega * sh
-            x += dx
-            r = s_ - omega * t
-            rho = rho_new
-            rel = math.sqrt(dot(r, r)) / bnorm
-            inc = red.max_scalar(float(np.max(np.abs(dx * to_pa), initial=0.0)))
-            q = min(inc / prev, 0.9) if k > 1 else 0.5
-            err = inc * q / (1.0 - q)
-            if k == 1 and inc <= first_tol_pa:
-                return CGResult(self._gather(x), 2 * k, True, rel, True, err)
-            if rel <= rtol or err <= error_tol_pa:
-                return CGResult(self._gather(x), 2 * k, True, rel, False, err)
-            prev = inc
-        return CGResult(self._gather(x), maxiter, False, rel, False, math.inf)
+        return KrylovOps(matvec, self._precondition, dot, amax)
+
+    def pcg(self, b: NDArray[np.float64], rtol: float, maxiter: int, to_pa: NDArray[np.float64],
+            error_tol_pa: float, first_tol_pa: float) -> CGResult:
+        """CG on A x = b, A the finest level's matrix (``set_finest``), b and ``to_pa`` this
+        rank's rows [lo, hi), as ``linalg.pcg``: the same loop, on the global norms and
+        steps; x is whole on every rank (gathered)."""
+        res = cg_loop(self._ops(), b, rtol, maxiter, to_pa, error_tol_pa, first_tol_pa)
+        return res._replace(x=self._gather(res.x))
+
+    def bicgstab(self, b: NDArray[np.float64], rtol: float, maxiter: int, to_pa: NDArray[np.float64],
+                 error_tol_pa: float, first_tol_pa: float) -> CGResult:
+        """``linalg.bicgstab`` on this rank's rows (the finest level's matrix not symmetric),
+        the same loop on the global norms and steps; x whole on every rank."""
+        res = bicgstab_loop(self._ops(), b, rtol, maxiter, to_pa, error_tol_pa, first_tol_pa)
+        return res._replace(x=self._gather(res.x))
 
     def _gather(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         full = np.empty(int(self._counts.sum()))

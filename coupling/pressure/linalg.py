@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -41,7 +41,8 @@ try:
 except ImportError:               # a checkout whose extension was never built: said on first use
     _gs = None  # type: ignore[assignment]
 
-__all__ = ["CGResult", "GaussSeidel", "bicgstab", "build_hierarchy", "norm", "pcg", "vcycle"]
+__all__ = ["CGResult", "GaussSeidel", "KrylovOps", "bicgstab", "bicgstab_loop", "build_hierarchy", "cg_loop",
+           "norm", "pcg", "serial_ops", "vcycle"]
 
 # Rows of the finest level visited in this many interleaved blocks (see _gs.c): the finest
 # level is the grid in row-major order, where 2-4 blocks overlap their dependency chains
@@ -231,6 +232,27 @@ def vcycle(ml: pyamg.MultilevelSolver, lvl: int, x: NDArray[np.float64], b: NDAr
     level.smoother.backward(A, x, b)
 
 
+class KrylovOps(NamedTuple):
+    """What CG and BiCGStab need of the system, so that one loop serves the serial solve
+    (``serial_ops``) and the one shared by MPI ranks (distributed.py), whose vectors are a
+    rank's rows and whose dots and maxima are reduced over the ranks.
+
+    ``matvec(u)``: A u; ``precondition(r)``: one V-cycle from zero on r; ``dot(a, c)``: the
+    dot product of all unknowns; ``amax(v)``: the largest entry of all unknowns of v >= 0."""
+    matvec: Callable[[NDArray[np.float64]], NDArray[np.float64]]
+    precondition: Callable[[NDArray[np.float64]], NDArray[np.float64]]
+    dot: Callable[[NDArray[np.float64], NDArray[np.float64]], float]
+    amax: Callable[[NDArray[np.float64]], float]
+
+
+def serial_ops(A: sp.csr_matrix, ml: pyamg.MultilevelSolver) -> KrylovOps:
+    def precondition(r: NDArray[np.float64]) -> NDArray[np.float64]:
+        z = np.zeros_like(r)
+        vcycle(ml, 0, z, r)
+        return z
+    return KrylovOps(lambda u: A @ u, precondition, _dot, lambda v: float(np.max(v)))
+
+
 def bicgstab(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rtol: float, maxiter: int,
              to_pa: NDArray[np.float64], error_tol_pa: float, first_tol_pa: float) -> CGResult:
     """BiCGStab on A x = b (A not symmetric: the Newton Jacobian with the advection's inflow
@@ -238,8 +260,15 @@ def bicgstab(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolve
     any fixed preconditioner will do); x0 = 0. The stopping rules and the error estimate of
     ``pcg``, on the steps of whole BiCGStab iterations. ``iterations`` counts V-cycles (two
     per iteration), so that it compares with CG's."""
+    return bicgstab_loop(serial_ops(A, ml), b, rtol, maxiter, to_pa, error_tol_pa, first_tol_pa)
+
+
+def bicgstab_loop(ops: KrylovOps, b: NDArray[np.float64], rtol: float, maxiter: int, to_pa: NDArray[np.float64],
+                  error_tol_pa: float, first_tol_pa: float) -> CGResult:
+    """``bicgstab`` on the system of ``ops`` (x has b's rows)."""
+    dot = ops.dot
     x = np.zeros_like(b)
-    bnorm = math.sqrt(_dot(b, b))
+    bnorm = math.sqrt(dot(b, b))
     if bnorm == 0.0:
         return CGResult(x, 0, True, 0.0, True, 0.0)
     r = b.copy()
@@ -250,33 +279,31 @@ def bicgstab(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolve
     rel = 1.0
     prev = math.inf
     for k in range(1, maxiter // 2 + 1):
-        rho_new = _dot(rh, r)
+        rho_new = dot(rh, r)
         if rho_new == 0.0 or omega == 0.0:
             return CGResult(x, 2 * k, False, rel, False, math.inf)
         beta = (rho_new / rho) * (alpha / omega)
         p -= omega * v
         p *= beta
         p += r
-        ph = np.zeros_like(b)
-        vcycle(ml, 0, ph, p)
-        v = A @ ph
-        rv = _dot(rh, v)
+        ph = ops.precondition(p)
+        v = ops.matvec(ph)
+        rv = dot(rh, v)
         if rv == 0.0:
             return CGResult(x, 2 * k, False, rel, False, math.inf)
         alpha = rho_new / rv
         s_ = r - alpha * v
-        sh = np.zeros_like(b)
-        vcycle(ml, 0, sh, s_)
-        t = A @ sh
-        tt = _dot(t, t)
-        omega = _dot(t, s_) / tt if tt > 0.0 else 0.0
+        sh = ops.precondition(s_)
+        t = ops.matvec(sh)
+        tt = dot(t, t)
+        omega = dot(t, s_) / tt if tt > 0.0 else 0.0
         dx = alpha * ph
         dx += omega * sh
         x += dx
         r = s_ - omega * t
         rho = rho_new
-        rel = math.sqrt(_dot(r, r)) / bnorm
-        inc = float(np.max(np.abs(dx * to_pa)))
+        rel = math.sqrt(dot(r, r)) / bnorm
+        inc = ops.amax(np.abs(dx * to_pa))
         q = min(inc / prev, 0.9) if k > 1 else 0.5
         err = inc * q / (1.0 - q)
         if k == 1 and inc <= first_tol_pa:
@@ -303,29 +330,35 @@ def pcg(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rt
     the estimate is the last step size times q/(1-q), q the observed contraction of the step
     sizes (0.5 when only one step was taken), capped at 0.9.
     """
+    return cg_loop(serial_ops(A, ml), b, rtol, maxiter, to_pa, error_tol_pa, first_tol_pa)
+
+
+def cg_loop(ops: KrylovOps, b: NDArray[np.float64], rtol: float, maxiter: int, to_pa: NDArray[np.float64],
+            error_tol_pa: float, first_tol_pa: float) -> CGResult:
+    """``pcg`` on the system of ``ops`` (x has b's rows)."""
+    dot = ops.dot
     x = np.zeros_like(b)
-    bnorm = math.sqrt(_dot(b, b))
+    bnorm = math.sqrt(dot(b, b))
     if bnorm == 0.0:
         return CGResult(x, 0, True, 0.0, True, 0.0)
     r = b.copy()
-    z = np.zeros_like(b)
-    vcycle(ml, 0, z, r)
+    z = ops.precondition(r)
     p = z.copy()
     w = np.empty_like(b)          # scratch: the products below without a temporary each
-    rz = _dot(r, z)
+    rz = dot(r, z)
     rel = 1.0
     prev = math.inf
     for k in range(1, maxiter + 1):
-        Ap = A @ p
-        pAp = _dot(p, Ap)
+        Ap = ops.matvec(p)
+        pAp = dot(p, Ap)
         if not (pAp > 0.0):
             return CGResult(x, k, False, rel, False, math.inf)
         alpha = rz / pAp
         x += np.multiply(p, alpha, out=w)
         r -= np.multiply(Ap, alpha, out=w)
-        rel = math.sqrt(_dot(r, r)) / bnorm
+        rel = math.sqrt(dot(r, r)) / bnorm
         # |p| to_pa = |p to_pa| exactly (to_pa > 0): the same numbers in one scratch array
-        inc = abs(alpha) * float(np.max(np.abs(np.multiply(p, to_pa, out=w), out=w)))
+        inc = abs(alpha) * ops.amax(np.abs(np.multiply(p, to_pa, out=w), out=w))
         q = min(inc / prev, 0.9) if k > 1 else 0.5
         err = inc * q / (1.0 - q)
         if k == 1 and inc <= first_tol_pa:
@@ -333,9 +366,8 @@ def pcg(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolver, rt
         if rel <= rtol or err <= error_tol_pa:
             return CGResult(x, k, True, rel, False, err)
         prev = inc
-        z = np.zeros_like(b)
-        vcycle(ml, 0, z, r)
-        rz_new = _dot(r, z)
+        z = ops.precondition(r)
+        rz_new = dot(r, z)
         p *= rz_new / rz
         p += z
         rz = rz_new
