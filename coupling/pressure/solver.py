@@ -583,23 +583,23 @@ class PressureSolver:
             if self._rebuild_next or self._ml is None:
                 ts = time.perf_counter()
                 self._ml = build_hierarchy(J if symmetric and not self._split_rows else full_jacobian(jd))
-                if not self._split_rows:
-                    self._ml.levels[0].A = J   # the finest level smooths with the matrix solved
                 if self._split_rows:
                     from coupling.pressure.distributed import DistributedHierarchy
                     self._dh = DistributedHierarchy(self._ml, self._comm, self._reducer)
+                else:
+                    self._ml.levels[0].A = J   # the finest level smooths with the matrix solved
                 self._ml_diag = diag.copy()
                 self._builds += 1
                 self._rebuild_next = False
                 stats.hierarchy_rebuilt = True
                 stats.setup_time_s += time.perf_counter() - ts
                 fresh = True
-            elif not self._split_rows:
-                # Reuse: the finest level smooths with the CURRENT matrix; the coarse levels keep
-                # the Galerkin products of the matrix the hierarchy was built from.
-                self._ml.levels[0].A = J
-                fresh = False
             else:
+                # Reuse: the finest level smooths with the CURRENT matrix (set_finest_rows below
+                # when shared); the coarse levels keep the Galerkin products of the matrix the
+                # hierarchy was built from.
+                if not self._split_rows:
+                    self._ml.levels[0].A = J
                 fresh = False
             # BiCGStab's error estimate (from its irregular steps) read about 2x low against a
             # 0.001 Pa solve at full scale: it gets half the share of the tolerance
