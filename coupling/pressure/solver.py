@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from coupling.errors import NumericalError
 from coupling.grid import CellGrid
 from coupling.geometry import boundary_geometry, domain_area_fraction, interpolate_cell_field
+from coupling.pressure.band import Band, make_band
 from coupling.pressure.linalg import bicgstab, build_hierarchy, norm, pcg
 from coupling.pressure.params import GasParams, InvalidInputError, SolverParams
 from coupling.pressure.permeability import carman_kozeny
@@ -84,7 +85,8 @@ class SolveStats:
     ``flux`` (GasFlux of the new pressure); ``gas_storage_rate_m3_s`` (rate of change of the
     gas in the layer, as volume at P_atm per second; 0 for steady); ``mass_imbalance``
     (storage rate - (inflow - outflow), relative to the largest of the three; round-off
-    and solver tolerance only).
+    and solver tolerance only); ``gas_content_m3`` (the gas in the layer at the new
+    pressure, as ``PressureSolver.gas_content_m3`` gives it).
     """
 
     kind: str = ""
@@ -100,6 +102,7 @@ class SolveStats:
     flux: GasFlux | None = None
     gas_storage_rate_m3_s: float = 0.0
     mass_imbalance: float = 0.0
+    gas_content_m3: float = math.nan
 
     @property
     def total_linear_iterations(self) -> int:
@@ -165,21 +168,17 @@ class PressureSolver:
         self._m = m
         self._frac = np.maximum(domain_area_fraction(grid), 0.5)
         # Cut faces that carry a Dirichlet value (the others are no-flux).
-        self._cuts: list[tuple[CutFaces, float]] = []
+        cuts: list[tuple[str, CutFaces, float]] = []
         if sp_.inlet == "pressure":
-            self._cuts.append((geo.inlet_faces, params.p_inlet_pa))
+            cuts.append(("inlet", geo.inlet_faces, params.p_inlet_pa))
         if sp_.rim == "open":
-            self._cuts.append((geo.rim_faces, params.p_atm_pa))
+            cuts.append(("rim", geo.rim_faces, params.p_atm_pa))
         # Interior faces as masks of the whole-grid face arrays; flatnonzero order is the order
         # of geo.faces_a/faces_b (x faces first, row-major), so lists and arrays correspond.
         act2 = geo.active
-        xm_ = act2[:, :-1] & act2[:, 1:]
-        ym_ = act2[:-1, :] & act2[1:, :]
-        self._xmask = xm_.astype(float)
-        self._ymask = ym_.astype(float)
-        self._xflat = np.flatnonzero(xm_)
-        self._yflat = np.flatnonzero(ym_)
-        assert self._xflat.size + self._yflat.size == geo.faces_a.size
+        xflat = np.flatnonzero(act2[:, :-1] & act2[:, 1:])
+        yflat = np.flatnonzero(act2[:-1, :] & act2[1:, :])
+        assert xflat.size + yflat.size == geo.faces_a.size
         # Fixed CSR pattern of the m x m matrices: diagonal + both entries of each interior face.
         fa, fb = geo.faces_a, geo.faces_b
         rows = np.concatenate([np.arange(m), fa, fb])
@@ -207,13 +206,18 @@ class PressureSolver:
         if self._comm is not None and m >= MIN_ROWS_PER_RANK * self._comm.Get_size():
             off = split(m, self._comm.Get_size())
             lo, hi = int(off[self._comm.Get_rank()]), int(off[self._comm.Get_rank() + 1])
-        self._rows = slice(lo, hi)
         self._split_rows = (lo, hi) != (0, m)
         a, b = int(self._indptr[lo]), int(self._indptr[hi])
-        self._gather_rows = self._gather[a:b]
         self._indptr_rows = (self._indptr[lo:hi + 1] - a).astype(self._indptr.dtype)
         self._indices_rows = self._indices[a:b]
         self._slot_diag_rows = self._slot_diag[lo:hi] - a
+        # The grid rows each assembly runs on (coupling/pressure/band.py): the whole grid, and
+        # when the rows are split, this rank's band of rows (its block and one row around it).
+        n = grid.n
+        self._whole = make_band(geo, n, 0, m, xflat, yflat, self._gather, cuts)
+        self._band = (make_band(geo, n, lo, hi, xflat, yflat, self._gather[a:b], cuts)
+                      if self._split_rows else self._whole)
+        self._rows = self._band.rows
         # AMG state.
         self._disagreements = 0               # shared solves whose inputs the ranks had apart
         self._ml: pyamg.MultilevelSolver | None = None
@@ -221,7 +225,7 @@ class PressureSolver:
         self._rebuild_next = True
         self._builds = 0
         self._last_solid_fraction: NDArray[np.float64] | None = None
-        self._last_phi: NDArray[np.float64] | None = None
+        self._last_phi: NDArray[np.float64] | None = None    # on self._band's slab
         # Last step's (input pressure, output pressure, dt) on the active cells, for the
         # extrapolated Newton start when the caller chains steps.
         self._history: tuple[NDArray[np.float64], NDArray[np.float64], float] | None = None
@@ -334,7 +338,7 @@ class PressureSolver:
         ux = zero if ux is None else self._check_velocity("ux", ux)
         uy = zero if uy is None else self._check_velocity("uy", uy)
         phi, kappa = self._coefficients(rho)
-        return self._fluxes(P, phi, kappa, ux, uy)
+        return self._fluxes(P, phi, kappa, ux, uy, self._whole)
 
     def pressure_at(self, pressure_pa: ArrayLike, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
         """Pressure [Pa] interpolated (bilinear) at points (x, y) [m]."""
@@ -418,106 +422,113 @@ class PressureSolver:
         return self._check_field(name, u)
 
     # ------------------------------------------------------------------ discretisation
-    def _coefficients(self, rho2d: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Porosity and permeability [m^2] per cell (full grid) from the 2D solid fraction."""
+    def _coefficients(self, rho2d: NDArray[np.float64], band: Band | None = None
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Porosity and permeability [m^2] per cell of the band's slab (default: the whole
+        grid) from the 2D solid fraction (whole grid)."""
+        b = self._whole if band is None else band
         # Solid fraction of the bed part of the cell (cells cut by a circle), capped at
         # max_solid_fraction_2d so that a field that is NOT zero in the hole part of a cut cell
         # (e.g. a uniform field given by hand) cannot yield phi <= 0 or kappa <= 0.
-        rho3 = (2.0 / 3.0) * np.minimum(rho2d / self._frac, self.solver_params.max_solid_fraction_2d)
+        rho3 = (2.0 / 3.0) * np.minimum(b.slab(rho2d) / b.slab(self._frac), self.solver_params.max_solid_fraction_2d)
         phi = 1.0 - rho3
         kappa = carman_kozeny(rho3, self.params.bead_radius_m, self.params.rho_min_3d)
         return phi, kappa
 
-    def _diffusion(self, kappa: NDArray[np.float64]
+    def _diffusion(self, kappa: NDArray[np.float64], band: Band
                    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                               list[NDArray[np.float64]]]:
-        """K's entries (for ``_assemble``) and diagonal, the vector g of boundary terms, and the
-        per-cut-face transmissibilities."""
-        geo = self.geometry
+        """The band's entries of K (for ``_assemble``), K's diagonal and the vector g of
+        boundary terms on the band's own unknowns, and the transmissibilities of its cut faces.
+        ``kappa``: on the band's slab."""
         mu = self.params.viscosity_pa_s
-        k = kappa.ravel()[geo.cell_of_unknown]
         # Kirchhoff flux kappa/(2 mu) (Q_b - Q_a) per unit depth: face length h / distance h = 1;
-        # harmonic mean of kappa for fluxes in series. Formed on whole-grid face arrays
+        # harmonic mean of kappa for fluxes in series. Formed on the slab's face arrays
         # (contiguous, fast), masked to the faces between two active cells.
         kx0, kx1 = kappa[:, :-1], kappa[:, 1:]
         Tx = kx0 * kx1 / ((kx0 + kx1) * mu)
-        Tx *= self._xmask
+        Tx *= band.xmask
         ky0, ky1 = kappa[:-1, :], kappa[1:, :]
         Ty = ky0 * ky1 / ((ky0 + ky1) * mu)
-        Ty *= self._ymask
-        T = np.concatenate((Tx.ravel()[self._xflat], Ty.ravel()[self._yflat]))
-        diag = self._face_sum(Tx, Tx, Ty, Ty)
-        g = np.zeros(self._m)
+        Ty *= band.ymask
+        T = np.concatenate((Tx.ravel()[band.xflat], Ty.ravel()[band.yflat]))
+        diag = self._face_sum(band, Tx, Tx, Ty, Ty)
+        n_own = band.n_own
+        g = np.zeros(n_own)
+        k = kappa.ravel()
         cut_T = []
-        for cf, p_b in self._cuts:
-            Tb = k[cf.unknown] / (2.0 * mu * cf.theta)
-            diag += np.bincount(cf.unknown, Tb, self._m)
-            g += np.bincount(cf.unknown, Tb * p_b * p_b, self._m)
+        for cut in band.cuts:
+            cf, p_b = cut.faces, cut.p_b
+            Tb = k[cf.cell] / (2.0 * mu * cf.theta)
+            diag += np.bincount(cf.unknown, Tb, n_own)
+            g += np.bincount(cf.unknown, Tb * p_b * p_b, n_own)
             cut_T.append(Tb)
         return np.concatenate((diag, -T, -T)), diag, g, cut_T
 
-    def _assemble(self, entries: NDArray[np.float64], rows: bool = True) -> NDArray[np.float64]:
-        """CSR data from ``entries`` = (diagonal, (a, b) and (b, a) entries of the interior
-        faces) concatenated: of this rank's rows (``rows``) or of the whole matrix."""
-        return entries[self._gather_rows] if rows else entries[self._gather]
+    @staticmethod
+    def _assemble(entries: NDArray[np.float64], band: Band) -> NDArray[np.float64]:
+        """CSR data of the band's own rows from the band's ``entries`` = (diagonal, (a, b) and
+        (b, a) entries of the slab's interior faces) concatenated."""
+        return entries[band.gather]
 
-    def _face_sum(self, xa: NDArray[np.float64], xb: NDArray[np.float64], ya: NDArray[np.float64],
+    def _face_sum(self, band: Band, xa: NDArray[np.float64], xb: NDArray[np.float64], ya: NDArray[np.float64],
                   yb: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Per active cell: sum of x-face values where it is the left cell (xa) or the right
-        cell (xb), and likewise for y faces; arrays of face shape (n, n-1) and (n-1, n)."""
-        n = self.grid.n
-        d = np.zeros((n, n))
+        """Per own unknown of the band: sum of x-face values where it is the left cell (xa) or
+        the right cell (xb), and likewise for y faces; arrays of the slab's face shapes."""
+        d = np.zeros((band.j1 - band.j0, self.grid.n))
         d[:, :-1] += xa
         d[:, 1:] += xb
         d[:-1, :] += ya
         d[1:, :] += yb
-        return d.ravel()[self.geometry.cell_of_unknown]
+        return d.ravel()[band.cells]
 
     def _matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
         return sp.csr_matrix((data, self._indices, self._indptr), shape=(self._m, self._m))
 
     def _row_matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
-        """This rank's rows (all columns) from their CSR data (``_assemble(..., rows=True)``)."""
+        """This rank's rows (all columns) from their CSR data (``_assemble`` on ``self._band``)."""
         if not self._split_rows:
             return self._matrix(data)
         return sp.csr_matrix((data, self._indices_rows, self._indptr_rows),
                              shape=(self._rows.stop - self._rows.start, self._m))
 
-    def _advection(self, phi: NDArray[np.float64], ux: NDArray[np.float64], uy: NDArray[np.float64]
+    def _advection(self, phi: NDArray[np.float64], ux: NDArray[np.float64], uy: NDArray[np.float64], band: Band
                    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                               list[tuple[NDArray[np.float64], NDArray[np.float64]]]]:
         """Upwind advection of phi P by the solid velocity, as an operator on the unknowns.
 
-        Returns (entries, diag, c, cut): C's entries (for ``_assemble``) and diagonal in the
-        shared pattern, the constant vector c
-        such that the net advective outflow [Pa m^2/s per unit depth] of the active cells is
-        C @ P + c, and for each Dirichlet cut list the per-face (coefficient of P_A, constant)
-        of the outflow through the cut face. The face velocity is the mean of the two cells'
-        velocities; faces on a closed circle carry nothing (no penetration).
+        ``phi``, ``ux``, ``uy`` on the band's slab. Returns (entries, diag, c, cut): the
+        band's entries of C (for ``_assemble``), and on its own unknowns C's diagonal and the
+        constant vector c such that the net advective outflow [Pa m^2/s per unit depth] of
+        the active cells is C @ P + c, and for each Dirichlet cut of the band the per-face
+        (coefficient of P_A, constant) of the outflow through the cut face. The face velocity
+        is the mean of the two cells' velocities; faces on a closed circle carry nothing (no
+        penetration).
         """
-        geo = self.geometry
         h = self.grid.h_m
         uxf, uyf, phif = ux.ravel(), uy.ravel(), phi.ravel()
         ufx = (ux[:, :-1] + ux[:, 1:]) * (0.5 * h)           # +x velocity on x faces, times h
-        ufx *= self._xmask
+        ufx *= band.xmask
         ufy = (uy[:-1, :] + uy[1:, :]) * (0.5 * h)
-        ufy *= self._ymask
+        ufy *= band.ymask
         fwdx = np.maximum(ufx, 0.0) * phi[:, :-1]            # carried from a to b (+x)
         bwdx = np.maximum(-ufx, 0.0) * phi[:, 1:]            # carried from b to a
         fwdy = np.maximum(ufy, 0.0) * phi[:-1, :]
         bwdy = np.maximum(-ufy, 0.0) * phi[1:, :]
-        fwd = np.concatenate((fwdx.ravel()[self._xflat], fwdy.ravel()[self._yflat]))
-        bwd = np.concatenate((bwdx.ravel()[self._xflat], bwdy.ravel()[self._yflat]))
-        diag = self._face_sum(fwdx, bwdx, fwdy, bwdy)
-        c = np.zeros(self._m)
+        fwd = np.concatenate((fwdx.ravel()[band.xflat], fwdy.ravel()[band.yflat]))
+        bwd = np.concatenate((bwdx.ravel()[band.xflat], bwdy.ravel()[band.yflat]))
+        diag = self._face_sum(band, fwdx, bwdx, fwdy, bwdy)
+        n_own = band.n_own
+        c = np.zeros(n_own)
         cut = []
-        for cf, p_b in self._cuts:
+        for bc in band.cuts:
+            cf, p_b = bc.faces, bc.p_b
             uo = np.where(cf.axis == 0, uxf[cf.cell] + uxf[cf.other], uyf[cf.cell] + uyf[cf.other])
             uo = uo * (0.5 * h) * cf.sign                        # outward from the active cell
             coef = np.maximum(uo, 0.0) * phif[cf.cell]
             const = np.minimum(uo, 0.0) * phif[cf.other] * p_b
-            diag += np.bincount(cf.unknown, coef, self._m)
-            c += np.bincount(cf.unknown, const, self._m)
+            diag += np.bincount(cf.unknown, coef, n_own)
+            c += np.bincount(cf.unknown, const, n_own)
             cut.append((coef, const))
         return np.concatenate((diag, -bwd, -fwd)), diag, c, cut
 
@@ -538,23 +549,29 @@ class PressureSolver:
         return P
 
     def _fluxes(self, Pfull: NDArray[np.float64], phi: NDArray[np.float64], kappa: NDArray[np.float64],
-                ux: NDArray[np.float64], uy: NDArray[np.float64], cut_T: list[NDArray[np.float64]] | None = None,
+                ux: NDArray[np.float64], uy: NDArray[np.float64], band: Band,
+                cut_T: list[NDArray[np.float64]] | None = None,
                 cut_adv: list[tuple[NDArray[np.float64], NDArray[np.float64]]] | None = None) -> GasFlux:
-        geo = self.geometry
+        """Inlet and rim flows of the pressure ``Pfull`` (whole grid); ``phi``, ``kappa``,
+        ``ux``, ``uy`` on the band's slab. A band of this rank's rows (a shared solve) sums its
+        cut faces' flows with the other ranks'."""
         if cut_T is None:
-            cut_T = self._diffusion(kappa)[3]
+            cut_T = self._diffusion(kappa, band)[3]
         if cut_adv is None and (np.any(ux) or np.any(uy)):
-            cut_adv = self._advection(phi, ux, uy)[3]
-        Pf = Pfull.ravel()
+            cut_adv = self._advection(phi, ux, uy, band)[3]
+        Pf = band.slab(Pfull).ravel()
         out = {"inlet": 0.0, "rim": 0.0}
-        for k, ((cf, p_b), Tb) in enumerate(zip(self._cuts, cut_T)):
-            name = "inlet" if cf is geo.inlet_faces else "rim"
+        for k, (bc, Tb) in enumerate(zip(band.cuts, cut_T)):
+            cf, p_b = bc.faces, bc.p_b
             Pa = Pf[cf.cell]
             total = float(np.sum(Tb * (Pa * Pa - p_b * p_b)))          # Darcy outflow
             if cut_adv is not None:
                 coef, const = cut_adv[k]
                 total += float(np.sum(coef * Pa + const))               # carried by the solid
-            out[name] += total
+            out[bc.name] += total
+        if not band.whole:
+            both = self._reducer.sum(np.array([out["inlet"], out["rim"]]))
+            out = {"inlet": float(both[0]), "rim": float(both[1])}
         scale = self.params.gap_m / self.params.p_atm_pa         # Pa m^2/s per depth -> m^3/s at P_atm
         rho_air = self.params.air_density_atm_kg_m3
         inlet = -out["inlet"] * scale
@@ -564,25 +581,26 @@ class PressureSolver:
     # ------------------------------------------------------------------ linear algebra
     def _linear_solve(self, J: sp.csr_matrix, diag: NDArray[np.float64], b: NDArray[np.float64],
                       stats: SolveStats, to_pa: NDArray[np.float64], full_jacobian: Any = None,
-                      jd: NDArray[np.float64] | None = None,
                       symmetric: bool = True) -> tuple[NDArray[np.float64], int, bool, float]:
         """Solve J x = b (x a correction of Q = P^2); ``to_pa`` converts x to Pa (1/(2P)).
 
-        J and b are this rank's rows (all of them unless the solve is shared), ``diag`` the
-        whole diagonal of J, ``full_jacobian(jd)`` the whole symmetric part of J (diffusion,
-        storage, advective outflow) for an AMG set-up; ``symmetric``: CG, else BiCGStab. Returns (x of
+        J, b and ``diag`` (J's diagonal) are this rank's rows (all of them unless the solve is
+        shared); ``full_jacobian()`` is the whole symmetric part of J (diffusion, storage,
+        advective outflow) for an AMG set-up; ``symmetric``: CG, else BiCGStab. Returns (x of
         all unknowns, iterations, tiny, error estimate [Pa]): ``tiny`` when the first CG
         iterate already changes the pressure by less than tol_pa/4 (Newton has converged).
         """
         sp_ = self.solver_params
         if not self._rebuild_next and self._ml is not None and self._ml_diag is not None:
-            change = float(np.mean(np.abs(diag - self._ml_diag) / self._ml_diag))
+            moved = np.abs(diag - self._ml_diag) / self._ml_diag
+            change = (float(np.mean(moved)) if not self._split_rows     # the ranks agree on the sum
+                      else self._reducer.sum_scalar(float(np.sum(moved))) / self._m)
             if change > sp_.amg_rebuild_diagonal_change:
                 self._rebuild_next = True
         for attempt in (0, 1):
             if self._rebuild_next or self._ml is None:
                 ts = time.perf_counter()
-                self._ml = build_hierarchy(J if symmetric and not self._split_rows else full_jacobian(jd))
+                self._ml = build_hierarchy(J if symmetric and not self._split_rows else full_jacobian())
                 if self._split_rows:
                     from coupling.pressure.distributed import DistributedHierarchy
                     self._dh = DistributedHierarchy(self._ml, self._comm, self._reducer)
@@ -643,60 +661,84 @@ class PressureSolver:
         act = geo.cell_of_unknown
         h2 = self.grid.cell_area_m2
         stats = SolveStats(kind=kind)
-        phi_new, kappa = self._coefficients(rho_new)
+        # Everything below is formed on this rank's band (coupling/pressure/band.py): its rows'
+        # unknowns ("own" vectors) and the grid rows around them; the whole grid unless the
+        # solve is shared. Vectors over all the unknowns: the pressure P, Q = P^2, the update.
+        band = self._band
+        rows = band.rows
+        phi_new, kappa = self._coefficients(rho_new, band)
         if rho_old is rho_new:
             phi_old = phi_new
-        elif rho_old is self._last_solid_fraction and self._last_phi is not None:
+        elif (self._last_phi is not None and self._last_solid_fraction is not None
+              and (rho_old is self._last_solid_fraction or np.array_equal(rho_old, self._last_solid_fraction))):
             phi_old = self._last_phi                  # computed by the previous call
         else:
-            phi_old, _ = self._coefficients(rho_old)
+            phi_old, _ = self._coefficients(rho_old, band)
         self._last_phi = phi_new
-        rows = self._rows                     # this rank's block (all rows when not shared)
-        ent_K, diag_K, g, cut_T = self._diffusion(kappa)
-        data_K = self._assemble(ent_K)
+        ent_K, diag_K, g, cut_T = self._diffusion(kappa, band)
+        data_K = self._assemble(ent_K, band)
         K = self._row_matrix(data_K)
         P_old_act = P_start_full.ravel()[act]
+        P_old_own = P_old_act[rows]
         moving = bool(np.any(ux) or np.any(uy))
+        phi_own = phi_new.ravel()[band.cells]
         if dt is None:
-            mcoef = np.zeros(self._m)
-            store_old = np.zeros(self._m)
+            mcoef = np.zeros(band.n_own)
+            store_old = np.zeros(band.n_own)
         else:
-            mcoef = h2 * phi_new.ravel()[act] / dt
-            store_old = h2 * phi_old.ravel()[act] * P_old_act / dt
+            mcoef = h2 * phi_own / dt
+            store_old = h2 * phi_old.ravel()[band.cells] * P_old_own / dt
+        ux_b, uy_b = band.slab(ux), band.slab(uy)
         if moving:
-            ent_C, adv_diag, c_adv, cut_adv = self._advection(phi_new, ux, uy)
-            data_C = self._assemble(ent_C)
+            ent_C, adv_diag, c_adv, cut_adv = self._advection(phi_new, ux_b, uy_b, band)
+            data_C = self._assemble(ent_C, band)
             C = self._row_matrix(data_C)
         else:
             cut_adv = None
         P = P_old_act.copy() if guess is None else guess.copy()
         Q = P * P
-        scale = (norm(g) + norm(store_old) + norm(mcoef * P)) or 1.0
+        if not self._split_rows:
+            scale = (norm(g) + norm(store_old) + norm(mcoef * P)) or 1.0
+        else:                                 # the same norms of the whole vectors on every rank
+            sq = self._reducer.sum(np.array([float(np.einsum("i,i->", v, v))
+                                             for v in (g, store_old, mcoef * P[rows])]))
+            scale = float(np.sum(np.sqrt(sq))) or 1.0
 
         def residual(Qv: NDArray[np.float64], Pv: NDArray[np.float64]) -> NDArray[np.float64]:
             """The residual of this rank's rows (Qv, Pv: all unknowns)."""
-            R = K @ Qv - g[rows]
+            R = K @ Qv - g
             if dt is not None:
-                R += mcoef[rows] * Pv[rows] - store_old[rows]
+                R += mcoef * Pv[rows] - store_old
             if moving:
-                R += C @ Pv + c_adv[rows]
+                R += C @ Pv + c_adv
             return R
 
-        def full_jacobian(jd: NDArray[np.float64]) -> sp.csr_matrix:
-            """The whole Jacobian without the advection's inflow coupling (its symmetric part:
-            diffusion, storage and outflow on the diagonal ``jd``), for an AMG set-up."""
-            data = self._assemble(ent_K, rows=False)
-            data[self._slot_diag] += jd
+        def full_jacobian() -> sp.csr_matrix:
+            """The whole Jacobian at the current P without the advection's inflow coupling (its
+            symmetric part: diffusion, storage and outflow on the diagonal), for an AMG set-up."""
+            if not self._split_rows:
+                data = self._assemble(ent_K, band)
+                data[self._slot_diag] += jd
+                return self._matrix(data)
+            # a shared solve: the whole grid's coefficients, on every rank alike
+            whole = self._whole
+            phi_w, kappa_w = self._coefficients(rho_new, whole)
+            data = self._assemble(self._diffusion(kappa_w, whole)[0], whole)
+            jd_w = np.zeros(self._m) if dt is None else h2 * phi_w.ravel()[act] / dt / (2.0 * P)
+            if moving:
+                jd_w = jd_w + self._advection(phi_w, ux, uy, whole)[1] / (2.0 * P)
+            data[self._slot_diag] += jd_w
             return self._matrix(data)
 
         converged = False
         for it in range(1, sp_.max_newton_iterations + 1):
             R = residual(Q, P)
-            jd = mcoef / (2.0 * P)
+            P_own = P[rows]
+            jd = mcoef / (2.0 * P_own)
             if moving:
-                jd = jd + adv_diag / (2.0 * P)
+                jd = jd + adv_diag / (2.0 * P_own)
             data = data_K.copy()
-            data[self._slot_diag_rows] += jd[rows]
+            data[self._slot_diag_rows] += jd
             if moving:
                 # The whole advection in the Jacobian: d(C P)/dQ = C diag(1/2P), its inflow
                 # (off-diagonal) part too; J is then not symmetric and is solved by BiCGStab.
@@ -706,7 +748,7 @@ class PressureSolver:
                 off[self._slot_diag_rows] = 0.0           # the diagonal is in jd already
                 data += off
             J = self._row_matrix(data)
-            dQ, its, tiny, lin_err = self._linear_solve(J, diag_K + jd, -R, stats, 0.5 / P, full_jacobian, jd,
+            dQ, its, tiny, lin_err = self._linear_solve(J, diag_K + jd, -R, stats, 0.5 / P, full_jacobian,
                                                         symmetric=not moving)
             stats.linear_iterations.append(its)
             Qn = Q + dQ
@@ -746,10 +788,18 @@ class PressureSolver:
         stats.residual = (norm(R) if not self._split_rows
                           else math.sqrt(self._reducer.sum_scalar(float(np.einsum("i,i->", R, R))))) / scale
         Pfull = self._full(P)
-        stats.flux = self._fluxes(Pfull, phi_new, kappa, ux, uy, cut_T, cut_adv)
+        stats.flux = self._fluxes(Pfull, phi_new, kappa, ux_b, uy_b, band, cut_T, cut_adv)
+        # the gas in the layer (sum phi P h^2 d / P_atm, as gas_content_m3) and its change
+        P_own = P[rows]
+        stored_now = phi_own * P_own
+        sums = [float(np.sum(stored_now))]
         if dt is not None:
-            stor = float(np.sum(phi_new.ravel()[act] * P - phi_old.ravel()[act] * P_old_act)) * h2 / dt
-            stats.gas_storage_rate_m3_s = stor * prm.gap_m / prm.p_atm_pa
+            sums.append(float(np.sum(stored_now - phi_old.ravel()[band.cells] * P_old_own)))
+        if self._split_rows:
+            sums = [float(v) for v in self._reducer.sum(np.array(sums))]
+        stats.gas_content_m3 = sums[0] * h2 * prm.gap_m / prm.p_atm_pa
+        if dt is not None:
+            stats.gas_storage_rate_m3_s = sums[1] * h2 / dt * prm.gap_m / prm.p_atm_pa
         net = stats.flux.inlet_m3_s - stats.flux.rim_m3_s
         big = max(abs(stats.gas_storage_rate_m3_s), abs(stats.flux.inlet_m3_s), abs(stats.flux.rim_m3_s))
         stats.mass_imbalance = (stats.gas_storage_rate_m3_s - net) / big if big > 0 else 0.0

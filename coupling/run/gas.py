@@ -79,8 +79,8 @@ def gas_step(solver, pressure, fields, fields_old, dt_s, solid_motion=True):
         zero = np.zeros_like(fields[1])
         fields = fields_old = GridFields(fields[0], zero, zero)
     P = solver.step(pressure, fields[0], fields[1], fields[2], dt_s, solid_fraction_old_2d=fields_old[0])
-    flux = solver.stats.flux
-    return P, flux.inlet_m3_s * dt_s, flux.rim_m3_s * dt_s, solver.gas_content_m3(P, fields[0])
+    stats = solver.stats
+    return P, stats.flux.inlet_m3_s * dt_s, stats.flux.rim_m3_s * dt_s, stats.gas_content_m3
 
 
 class SyncPressure:

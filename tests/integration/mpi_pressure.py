@@ -107,6 +107,17 @@ for k in range(1, 7):
     rho_old = rho
     worst = max(worst, float(np.max(np.abs(Ps - Pr))))
     check(abs(shared.stats.mass_imbalance) < 1e-6, f"gas budget of the shared solve: {shared.stats.mass_imbalance}")
+    # each rank forms the flows and the gas of its band of rows; their sums are the whole's
+    fs, fr = shared.stats.flux, serial.stats.flux
+    for what, a_, b_, tol in (("inlet flow", fs.inlet_m3_s, fr.inlet_m3_s, 1e-3 * abs(fr.inlet_m3_s)),
+                              ("rim flow", fs.rim_m3_s, fr.rim_m3_s, 1e-3 * abs(fr.inlet_m3_s)),
+                              ("storage rate", shared.stats.gas_storage_rate_m3_s,
+                               serial.stats.gas_storage_rate_m3_s, 1e-3 * abs(fr.inlet_m3_s)),
+                              ("gas content", shared.stats.gas_content_m3, serial.stats.gas_content_m3,
+                               1e-8 * serial.stats.gas_content_m3)):
+        check(abs(a_ - b_) <= tol, f"shared {what} {a_!r} against serial {b_!r}")
+    check(abs(shared.gas_content_m3(Ps, rho) - shared.stats.gas_content_m3)
+          <= 1e-12 * shared.stats.gas_content_m3, "stats.gas_content_m3 is gas_content_m3 of the result")
 check(worst <= 5 * sparams.tol_pa, f"shared and serial pressures within the tolerance: {worst:.3g} Pa")
 every = comm.allgather(Ps)
 check(all(np.array_equal(every[0], p) for p in every), "every rank returns the same pressure to the bit")
