@@ -17,13 +17,15 @@ What is shared, and what is not.
   the level's matrix with the columns renumbered: its own unknowns first, then the "ghost"
   unknowns of its neighbours that its rows reference, whose values it receives before every
   product (``Halo``).
-- Replicated: the Newton iteration around the linear solves (the assembly on the whole
-  grid, the update and its stopping; only the residual and the Jacobian's rows are each
-  rank's own, coupling/pressure/solver.py) and the AMG set-up run on every rank from the
-  same fields (the deposit's sums are added on every rank), and every rank holds the whole
-  correction after each linear solve (gathered), so every rank holds the same pressure. The
-  small coarse levels are replicated too: their cost is a fraction of a level's, their
-  distribution would cost messages.
+- Each rank's own, besides: the Newton iteration's assembly, residual and Jacobian rows,
+  formed on the rank's band of grid rows (its block and one row around it,
+  coupling/pressure/band.py), and its part of the flows, storage and gas content, summed.
+- Replicated: the Newton updates and decisions on the whole pressure (every rank holds the
+  whole correction after each linear solve, gathered, so every rank holds the same
+  pressure) and the AMG set-up, which every rank runs from the same fields (the deposit's
+  sums are added on every rank) on the whole Jacobian. The small coarse levels are
+  replicated too: their cost is a fraction of a level's, their distribution would cost
+  messages.
 - Reductions every rank agrees on to the bit (``Reducer``): with 2 ranks MPI's sum is a + b
   on one rank and b + a on the other, equal in IEEE arithmetic; with more, the sum is formed
   on rank 0 and broadcast. The ranks' CG and Newton decisions therefore agree, and no rank

@@ -126,9 +126,10 @@ class PressureSolver:
         Numerics (tolerances, AMG reuse policy, boundary kinds).
     comm : mpi4py communicator, optional
         The ranks that share the solve (coupling/pressure/distributed.py). Every rank of it
-        must make the same calls with the same fields; CG and the large levels of the V-cycle
-        are distributed over them, the Newton iteration is replicated, and every rank returns
-        the same pressure. None or a one-rank communicator: the serial solve.
+        must make the same calls with the same fields; CG, BiCGStab, the large levels of the
+        V-cycle and the assembly (each rank on its band of grid rows) are distributed over
+        them, the Newton updates and the AMG set-up are replicated, and every rank returns the
+        same pressure. None or a one-rank communicator: the serial solve.
 
     Fields passed in and out are arrays of shape ``grid.shape`` indexed [j, i]; pressures are
     ABSOLUTE [Pa]; returned pressures hold, in inactive cells, the boundary pressure
