@@ -21,9 +21,8 @@ a V-cycle 5.0 against 6.3 ms; bench/bench_solver_tolerance.py has the whole-step
 
 from __future__ import annotations
 
-import contextlib
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -41,7 +40,7 @@ try:
 except ImportError:               # a checkout whose extension was never built: said on first use
     _gs = None  # type: ignore[assignment]
 
-__all__ = ["CGResult", "GaussSeidel", "KrylovOps", "bicgstab", "bicgstab_loop", "build_hierarchy", "cg_loop",
+__all__ = ["Aggregation", "CGResult", "GaussSeidel", "KrylovOps", "bicgstab", "bicgstab_loop", "build_hierarchy", "cg_loop",
            "norm", "pcg", "serial_ops", "vcycle"]
 
 # Rows of the finest level visited in this many interleaved blocks (see _gs.c): the finest
@@ -145,72 +144,105 @@ class GaussSeidel:
         _gs.sweep(self._indptr, self._indices, self._data, self._diagpos, self._inv, x, b, forward, self.chains)
 
 
-def _bsr_class() -> Any:
-    """scipy's class that defines the BSR ``sum_duplicates`` (a private name that moves)."""
-    import scipy.sparse as sparse
-    for cls in type(sparse.bsr_matrix((1, 1))).__mro__:
-        if "sum_duplicates" in cls.__dict__:
-            return cls
-    raise AssertionError("scipy.sparse.bsr_matrix has no sum_duplicates")
+class Aggregation:
+    """The aggregates of every level of a smoothed-aggregation hierarchy, kept from one set-up
+    to the next (``build_hierarchy(A, aggregation)``).
+
+    Why they can be kept: the set-up's strength of connection is pyamg's symmetric one at
+    theta = 0, under which every stored entry is a strong connection; the standard
+    aggregation of each level therefore depends on the sparsity pattern of the level's
+    matrix alone. The finest pattern is the grid's, the same at every set-up of a solver, and
+    each coarse pattern follows from the one above and its aggregates, so all the aggregates
+    repeat (checked at full scale on three Jacobians 1.4-1.6 % apart: identical on all four
+    levels). A level whose pattern is not the one kept (a product entry that cancelled to
+    zero, another grid) is aggregated afresh. Keeping them skips the strength and
+    aggregation passes of every set-up after the first."""
+
+    def __init__(self) -> None:
+        # per level: (indptr, indices) of the matrix aggregated, and its aggregation
+        self.levels: list[tuple[NDArray[np.int32], NDArray[np.int32], Any]] = []
+        self.reused = 0                 # levels whose aggregates were taken as kept
+
+    def of(self, k: int, A: sp.csr_matrix) -> Any:
+        """The aggregation operator (CSR, fine x coarse, one entry per aggregated row) of
+        level ``k`` whose matrix is A."""
+        if k < len(self.levels):
+            ip, ix, agg = self.levels[k]
+            if (A.indptr is ip or np.array_equal(A.indptr, ip)) and (A.indices is ix or np.array_equal(A.indices, ix)):
+                self.reused += 1
+                return agg
+            del self.levels[k:]
+        agg = _aggregate(A)
+        self.levels.append((A.indptr, A.indices, agg))
+        return agg
 
 
-@contextlib.contextmanager
-def _compiled_bsr_dedup() -> Iterator[None]:
-    """Inside: BSR matrices of 1x1 blocks sum their duplicates with scipy's compiled CSR
-    routine instead of BSR's Python loop over every stored entry.
-
-    Why: pyamg keeps the coarse operators as BSR, and the prolongation smoother's
-    ``abs(A)`` makes each of them canonical first: that loop took 0.20 s of the 0.27 s of a
-    full-scale hierarchy set-up (3 levels; measured with cProfile), and the set-up is
-    on the critical path of a pressure solve shared by the ranks. The result is the same
-    (sorted indices, duplicates added). The patch is process-wide while it lasts; another
-    thread meeting it gets the same numbers."""
-    import scipy.sparse as sparse
-    cls = _bsr_class()
-    slow = cls.sum_duplicates
-
-    def fast(self: Any) -> None:
-        if self.blocksize != (1, 1):
-            return slow(self)
-        if self.has_canonical_format:
-            return None
-        c = sparse.csr_matrix((self.data.reshape(-1), self.indices, self.indptr), shape=self.shape)
-        c.sum_duplicates()
-        self.indptr, self.indices, self.data = c.indptr, c.indices, c.data.reshape(-1, 1, 1)
-        self.has_canonical_format = True
-        return None
-
-    cls.sum_duplicates = fast
-    try:
-        yield
-    finally:
-        cls.sum_duplicates = slow
+def _aggregate(A: sp.csr_matrix) -> Any:
+    """pyamg's standard aggregation of A under its symmetric strength at theta = 0."""
+    C = pyamg.strength.symmetric_strength_of_connection(A, 0.0)
+    return pyamg.aggregation.standard_aggregation(C)[0].tocsr()
 
 
-def build_hierarchy(A: sp.csr_matrix) -> pyamg.MultilevelSolver:
+#: Jacobi weight of the prolongation smoother (pyamg's default, 4/3) and the size below
+#: which a level is the coarsest (solved by pinv).
+_SA_OMEGA = 4.0 / 3.0
+_SA_MAX_COARSE = 100
+_SA_MAX_LEVELS = 10
+
+
+def build_hierarchy(A: sp.csr_matrix, aggregation: Aggregation | None = None) -> pyamg.MultilevelSolver:
     """Smoothed-aggregation hierarchy for the SPD matrix A.
 
-    ``weighting='local'`` bounds the spectral radius of D^-1 A locally instead of estimating
-    it with Arnoldi (dense BLAS); a coarse level of at most 100 unknowns keeps the dense
-    coarse solve trivial; a forward Gauss-Seidel sweep before and a backward one after keep
-    the V-cycle symmetric (a valid CG preconditioner) at half the cost of symmetric sweeps.
-    ``vcycle`` sweeps with ``GaussSeidel`` (one object per level: ``level.smoother``); the
-    pyamg smoothers set here serve only ``ml.aspreconditioner``, which bench/bench_linalg.py
-    compares against.
+    The set-up of pyamg's ``smoothed_aggregation_solver`` with the constant near-null space,
+    symmetric strength at theta = 0, standard aggregation, one Jacobi pass on the tentative
+    prolongator weighted row by row by the Gershgorin bound (pyamg's ``weighting='local'``:
+    no Arnoldi estimate of the spectral radius, no dense BLAS), R = P^T and the Galerkin
+    coarse operators R A P, down to a coarse level of at most 100 unknowns (its dense solve is
+    trivial), written here on CSR matrices: pyamg forms the same operators as 1x1-block BSR
+    matrices, whose conversions and Python-level canonicalisation took a third of its
+    set-up (67 against 45 ms at full scale; the operators agree to 1e-15). ``aggregation``
+    keeps the aggregates from one call to the next (``Aggregation``); None aggregates afresh.
+
+    ``vcycle`` sweeps with ``GaussSeidel`` (one object per level: ``level.smoother``): a
+    forward Gauss-Seidel sweep before and a backward one after keep the V-cycle symmetric (a
+    valid CG preconditioner) at half the cost of symmetric sweeps. The pyamg smoothers set
+    here serve only ``ml.aspreconditioner``, which bench/bench_linalg.py compares against.
     """
-    pre = ("gauss_seidel", {"sweep": "forward"})
-    post = ("gauss_seidel", {"sweep": "backward"})
-    with _compiled_bsr_dedup():
-        ml = pyamg.smoothed_aggregation_solver(
-            A, symmetry="symmetric", max_coarse=100,
-            smooth=("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"}),
-            presmoother=pre, postsmoother=post, improve_candidates=None)
-    # Coarse operators come out as BSR with 1x1 blocks; CSR relaxes and multiplies twice as fast.
-    for level in ml.levels:
-        level.A = level.A.tocsr()
-        if hasattr(level, "P"):
-            level.P = level.P.tocsr()
-            level.R = level.R.tocsr()
+    import scipy.sparse as sparse
+
+    agg_of = aggregation if aggregation is not None else Aggregation()
+    A = sparse.csr_matrix(A)
+    B = np.ones(A.shape[0])
+    levels: list[Any] = []
+    while len(levels) < _SA_MAX_LEVELS - 1 and A.shape[0] > _SA_MAX_COARSE:
+        agg = agg_of.of(len(levels), A)
+        n, nc = agg.shape
+        # tentative prolongator fitting B (pyamg's fit_candidates with one candidate):
+        # T[i, a] = B_i / |B on aggregate a|, the coarse candidate |B on a|
+        row = np.repeat(np.arange(n), np.diff(agg.indptr))
+        Bc = np.sqrt(np.bincount(agg.indices, weights=B[row] ** 2, minlength=nc))
+        T = sparse.csr_matrix((B[row] / Bc[agg.indices], agg.indices.copy(), agg.indptr.copy()), shape=(n, nc))
+        # P = (I - omega D^-1 A) T, D the rows' absolute sums
+        D = sparse.csr_matrix((np.abs(A.data), A.indices, A.indptr), shape=A.shape) @ np.ones(n)
+        D_inv = np.zeros_like(D)
+        D_inv[D != 0] = 1.0 / np.abs(D[D != 0])
+        S = sparse.csr_matrix(((A.data * np.repeat(D_inv, np.diff(A.indptr))) * _SA_OMEGA, A.indices, A.indptr),
+                              shape=A.shape)
+        P = (T - S @ T).tocsr()
+        P.sort_indices()
+        R = P.T.tocsr()
+        level = pyamg.MultilevelSolver.Level()
+        level.A, level.P, level.R = A, P, R
+        levels.append(level)
+        A = (R @ A @ P).tocsr()             # the Galerkin operator
+        A.sort_indices()
+        B = Bc
+    level = pyamg.MultilevelSolver.Level()
+    level.A = A
+    levels.append(level)
+    ml = pyamg.MultilevelSolver(levels, coarse_solver="pinv")
+    from pyamg.relaxation.smoothing import change_smoothers
+    change_smoothers(ml, ("gauss_seidel", {"sweep": "forward"}), ("gauss_seidel", {"sweep": "backward"}))
     for k, level in enumerate(ml.levels[:-1]):
         level.smoother = GaussSeidel(FINEST_CHAINS if k == 0 else 1)
     return ml

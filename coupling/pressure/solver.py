@@ -40,7 +40,7 @@ from coupling.errors import NumericalError
 from coupling.grid import CellGrid
 from coupling.geometry import boundary_geometry, domain_area_fraction, interpolate_cell_field
 from coupling.pressure.band import Band, make_band
-from coupling.pressure.linalg import bicgstab, build_hierarchy, norm, pcg
+from coupling.pressure.linalg import Aggregation, bicgstab, build_hierarchy, norm, pcg
 from coupling.pressure.params import GasParams, InvalidInputError, SolverParams
 from coupling.pressure.permeability import carman_kozeny
 
@@ -207,6 +207,10 @@ class PressureSolver:
         if self._comm is not None and m >= MIN_ROWS_PER_RANK * self._comm.Get_size():
             off = split(m, self._comm.Get_size())
             lo, hi = int(off[self._comm.Get_rank()]), int(off[self._comm.Get_rank() + 1])
+            # where each rank's rows sit in the whole matrix's CSR data (the AMG set-up's
+            # whole Jacobian is gathered from the ranks' rows)
+            ends = self._indptr[off].astype(np.int64)
+            self._entry_counts, self._entry_displs = np.diff(ends), ends[:-1]
         self._split_rows = (lo, hi) != (0, m)
         a, b = int(self._indptr[lo]), int(self._indptr[hi])
         self._indptr_rows = (self._indptr[lo:hi + 1] - a).astype(self._indptr.dtype)
@@ -222,6 +226,7 @@ class PressureSolver:
         # AMG state.
         self._disagreements = 0               # shared solves whose inputs the ranks had apart
         self._ml: pyamg.MultilevelSolver | None = None
+        self._aggregation = Aggregation()     # the aggregates repeat from set-up to set-up
         self._ml_diag: NDArray[np.float64] | None = None
         self._rebuild_next = True
         self._builds = 0
@@ -601,7 +606,8 @@ class PressureSolver:
         for attempt in (0, 1):
             if self._rebuild_next or self._ml is None:
                 ts = time.perf_counter()
-                self._ml = build_hierarchy(J if symmetric and not self._split_rows else full_jacobian())
+                self._ml = build_hierarchy(J if symmetric and not self._split_rows else full_jacobian(),
+                                           self._aggregation)
                 if self._split_rows:
                     from coupling.pressure.distributed import DistributedHierarchy
                     self._dh = DistributedHierarchy(self._ml, self._comm, self._reducer)
@@ -721,14 +727,13 @@ class PressureSolver:
                 data = self._assemble(ent_K, band)
                 data[self._slot_diag] += jd
                 return self._matrix(data)
-            # a shared solve: the whole grid's coefficients, on every rank alike
-            whole = self._whole
-            phi_w, kappa_w = self._coefficients(rho_new, whole)
-            data = self._assemble(self._diffusion(kappa_w, whole)[0], whole)
-            jd_w = np.zeros(self._m) if dt is None else h2 * phi_w.ravel()[act] / dt / (2.0 * P)
-            if moving:
-                jd_w = jd_w + self._advection(phi_w, ux, uy, whole)[1] / (2.0 * P)
-            data[self._slot_diag] += jd_w
+            # a shared solve: each rank's rows (the same numbers as the whole grid's assembly,
+            # tests/unit/test_pressure_band.py), gathered on every rank
+            from mpi4py import MPI
+            rows_data = data_K.copy()
+            rows_data[self._slot_diag_rows] += jd
+            data = np.empty(self._indices.size)
+            self._comm.Allgatherv(rows_data, [data, self._entry_counts, self._entry_displs, MPI.DOUBLE])
             return self._matrix(data)
 
         converged = False
