@@ -290,7 +290,9 @@ def bicgstab(A: sp.csr_matrix, b: NDArray[np.float64], ml: pyamg.MultilevelSolve
     """BiCGStab on A x = b (A not symmetric: the Newton Jacobian with the advection's inflow
     coupling), right-preconditioned by one V-cycle of ``ml`` (built from the symmetric part:
     any fixed preconditioner will do); x0 = 0. The stopping rules and the error estimate of
-    ``pcg``, on the steps of whole BiCGStab iterations. ``iterations`` counts V-cycles (two
+    ``pcg``, on the steps of whole BiCGStab iterations, except that the contraction q is the
+    largest of the last two step ratios and the residual's ratio (BiCGStab's steps are
+    irregular). ``iterations`` counts V-cycles (two
     per iteration), so that it compares with CG's."""
     return bicgstab_loop(serial_ops(A, ml), b, rtol, maxiter, to_pa, error_tol_pa, first_tol_pa)
 
@@ -310,6 +312,8 @@ def bicgstab_loop(ops: KrylovOps, b: NDArray[np.float64], rtol: float, maxiter: 
     rho = alpha = omega = 1.0
     rel = 1.0
     prev = math.inf
+    prev_ratio = 0.0
+    prev_rel = 1.0
     for k in range(1, maxiter // 2 + 1):
         rho_new = dot(rh, r)
         if rho_new == 0.0 or omega == 0.0:
@@ -336,13 +340,21 @@ def bicgstab_loop(ops: KrylovOps, b: NDArray[np.float64], rtol: float, maxiter: 
         rho = rho_new
         rel = math.sqrt(dot(r, r)) / bnorm
         inc = ops.amax(np.abs(dx * to_pa))
-        q = min(inc / prev, 0.9) if k > 1 else 0.5
+        # BiCGStab's steps are irregular (a near-breakdown step, then a tiny one): the
+        # contraction is the largest of the last two step ratios and the residual's ratio.
+        # The last step's ratio alone (CG's rule) read 100x low at full scale on 2 ranks:
+        # 0.0013 Pa estimated, 0.12 Pa off a 1000x tighter solve (tol 0.1 Pa); this rule
+        # kept all 101 intervals of the replay within 0.033 Pa, at the same V-cycles.
+        ratio = inc / prev if k > 1 else 0.5
+        q = min(max(ratio, prev_ratio, rel / prev_rel), 0.9)
         err = inc * q / (1.0 - q)
         if k == 1 and inc <= first_tol_pa:
             return CGResult(x, 2 * k, True, rel, True, err)
         if rel <= rtol or err <= error_tol_pa:
             return CGResult(x, 2 * k, True, rel, False, err)
         prev = inc
+        prev_ratio = ratio if k > 1 else 0.0
+        prev_rel = rel
     return CGResult(x, maxiter, False, rel, False, math.inf)
 
 

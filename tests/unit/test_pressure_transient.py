@@ -254,3 +254,41 @@ def test_bicgstab_solves_a_nonsymmetric_system():
     x = spsolve(A.tocsc(), b)
     assert res.converged and np.allclose(res.x, x, rtol=0, atol=1e-9 * np.max(np.abs(x)))
     assert res.iterations <= 40
+
+
+def test_bicgstab_error_estimate_holds_on_irregular_convergence():
+    """BiCGStab stopped by its error estimate (tol in the units of x) is within a small factor
+    of that tolerance of the exact solution, on advection-diffusion systems whose BiCGStab
+    steps are irregular. The rule of the last step's ratio alone (CG's) was 12 900x off on
+    these systems (and 100x at full scale on 2 ranks); the largest of the last two step
+    ratios and the residual's ratio stays within 1.8x."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    from coupling.pressure.linalg import bicgstab, build_hierarchy
+    worst = 0.0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        n = 40
+        idx = np.arange(n * n).reshape(n, n)
+        for umax in (0.5, 1.5, 3.0):
+            rows, cols, vals = [], [], []
+            for a, b in ((idx[:, :-1], idx[:, 1:]), (idx[:-1, :], idx[1:, :])):
+                t = rng.uniform(0.5, 2.0, a.size)
+                u = rng.uniform(0.0, umax, a.size)           # upwind advection a -> b
+                rows += [a.ravel(), b.ravel()]
+                cols += [b.ravel(), a.ravel()]
+                vals += [-t, -(t + u)]
+            off = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                                shape=(n * n,) * 2)
+            # a storage-like diagonal excess, as the Newton Jacobian's h^2 phi / (2 P dt)
+            A = (off + sp.diags(-np.asarray(off.sum(axis=0)).ravel() + rng.uniform(0.05, 0.3, n * n))).tocsr()
+            ml = build_hierarchy((0.5 * (A + A.T)).tocsr())
+            b = rng.normal(size=n * n)
+            x = spsolve(A.tocsc(), b)
+            for tol in (1e-2, 1e-3, 1e-4):
+                e_tol = tol * float(np.max(np.abs(x)))
+                res = bicgstab(A, b, ml, 1e-14, 400, np.ones(n * n), e_tol, -1.0)
+                assert res.converged
+                worst = max(worst, float(np.max(np.abs(res.x - x))) / e_tol)
+    assert worst <= 4.0, worst
