@@ -194,9 +194,12 @@ class LocalRows:
         self.A: sp.csr_matrix
         self.update(A)
 
-    def update(self, A: sp.csr_matrix) -> None:
+    def same_pattern(self, A: sp.csr_matrix) -> bool:
         ip, ix = self._pattern
-        if not ((A.indptr is ip or np.array_equal(A.indptr, ip)) and (A.indices is ix or np.array_equal(A.indices, ix))):
+        return bool((A.indptr is ip or np.array_equal(A.indptr, ip)) and (A.indices is ix or np.array_equal(A.indices, ix)))
+
+    def update(self, A: sp.csr_matrix) -> None:
+        if not self.same_pattern(A):
             raise ValueError("LocalRows.update: the matrix has another sparsity pattern")
         a, b = self._span
         self.update_rows(A.data[a:b])
@@ -223,6 +226,8 @@ class LocalTransfer:
         lo, hi = int(fine_offsets[rank]), int(fine_offsets[rank + 1])
         rows = P[lo:hi].tocsr()
         self.reducer = reducer
+        self._pattern = (P.indptr, P.indices)
+        self._span = (int(P.indptr[lo]), int(P.indptr[hi]))
         if coarse_offsets is None:
             self.halo = None
             self.P = rows
@@ -235,6 +240,17 @@ class LocalTransfer:
             self.P = sp.csr_matrix((rows.data, local, rows.indptr),
                                    shape=(hi - lo, chi - clo + int(ghosts.size)))
             self._ext = np.zeros(self.P.shape[1])
+        self.R = self.P.T.tocsr()
+
+    def same_pattern(self, P: sp.csr_matrix) -> bool:
+        ip, ix = self._pattern
+        return bool(P.shape[0] + 1 == ip.size and np.array_equal(P.indptr, ip) and np.array_equal(P.indices, ix))
+
+    def update(self, P: sp.csr_matrix) -> None:
+        """The values of a prolongation of the same pattern (``same_pattern``): the rows' data
+        are a segment of P's, in the same order (P[lo:hi] keeps it)."""
+        a, b = self._span
+        self.P = sp.csr_matrix((np.array(P.data[a:b]), self.P.indices, self.P.indptr), shape=self.P.shape)
         self.R = self.P.T.tocsr()
 
     def restrict(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -299,6 +315,25 @@ class DistributedHierarchy:
         self._counts = np.diff(off).astype(np.int64)
         self._displs = off[:-1].astype(np.int64)
         self.lo, self.hi = int(off[self.rank]), int(off[self.rank + 1])
+
+    def refresh(self, ml: Any) -> bool:
+        """Take the operators of a new hierarchy whose distributed levels have the patterns of
+        this one's (linalg.Aggregation keeps the aggregates, so they repeat from set-up to
+        set-up): the values only, without new halos, renumbering or messages; the result is
+        the hierarchy ``DistributedHierarchy(ml, ...)`` would make. False, and nothing
+        changed, when a pattern or the number of levels differs. (At full scale on 2 ranks a
+        new DistributedHierarchy took 65 ms in the coupled run, more than the set-up itself.)"""
+        levels = ml.levels
+        if len(levels) != len(self.ml.levels):
+            return False
+        for k in range(self.n_distributed):
+            if not (self.rows[k].same_pattern(levels[k].A) and self.transfers[k].same_pattern(levels[k].P)):
+                return False
+        for k in range(self.n_distributed):
+            self.rows[k].update(levels[k].A)
+            self.transfers[k].update(levels[k].P)
+        self.ml = ml
+        return True
 
     def set_finest(self, J: sp.csr_matrix) -> None:
         self.rows[0].update(J)

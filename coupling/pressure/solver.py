@@ -608,7 +608,7 @@ class PressureSolver:
                 ts = time.perf_counter()
                 self._ml = build_hierarchy(J if symmetric and not self._split_rows else full_jacobian(),
                                            self._aggregation)
-                if self._split_rows:
+                if self._split_rows and (self._dh is None or not self._dh.refresh(self._ml)):
                     from coupling.pressure.distributed import DistributedHierarchy
                     self._dh = DistributedHierarchy(self._ml, self._comm, self._reducer)
                 else:

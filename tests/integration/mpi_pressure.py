@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 from mpi4py import MPI
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
@@ -93,6 +94,25 @@ ser = pcg(J, u, ml, 1e-12, 200, np.ones(n), 0.0, -1.0)
 check(abs(res.iterations - ser.iterations) <= 2, f"CG iterations {res.iterations} (serial {ser.iterations})")
 all_x = comm.allgather(res.x)
 check(all(np.array_equal(all_x[0], xq) for xq in all_x), "every rank has the same solution to the bit")
+
+# 2b. A hierarchy of the same patterns (kept aggregates, other values) is taken by refresh():
+# the same V-cycle to the bit as a new DistributedHierarchy; another pattern is refused.
+from coupling.pressure.linalg import Aggregation  # noqa: E402
+agg = Aggregation()
+build_hierarchy(J, agg)
+J2 = J.copy()
+J2.data = J2.data * (1.0 + 0.2 * np.cos(np.arange(J2.data.size)))     # other values ...
+J2 = ((J2 + J2.T) * 0.5).tocsr()                                       # ... symmetric again
+J2.sort_indices()
+ml2 = build_hierarchy(J2, agg)
+fresh = dist.DistributedHierarchy(ml2, comm)
+check(dh.refresh(ml2), "refresh takes a hierarchy of the same patterns")
+check(np.array_equal(dh._precondition(u[a:b].copy()), fresh._precondition(u[a:b].copy())),
+      "a refreshed hierarchy's V-cycle is a new one's to the bit")
+other = build_hierarchy(sp.csr_matrix(J2[: n // 2, : n // 2]))
+check(not dh.refresh(other), "refresh refuses another pattern")
+dh.refresh(ml)                                   # back to J's hierarchy for what follows
+dh.set_finest(J)
 
 # 3. Shared transient steps against the serial solver on the same fields.
 shared = PressureSolver(grid, params, sparams, comm=comm)
