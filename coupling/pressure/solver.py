@@ -608,9 +608,10 @@ class PressureSolver:
                 ts = time.perf_counter()
                 self._ml = build_hierarchy(J if symmetric and not self._split_rows else full_jacobian(),
                                            self._aggregation)
-                if self._split_rows and (self._dh is None or not self._dh.refresh(self._ml)):
-                    from coupling.pressure.distributed import DistributedHierarchy
-                    self._dh = DistributedHierarchy(self._ml, self._comm, self._reducer)
+                if self._split_rows:
+                    if self._dh is None or not self._dh.refresh(self._ml):
+                        from coupling.pressure.distributed import DistributedHierarchy
+                        self._dh = DistributedHierarchy(self._ml, self._comm, self._reducer)
                 else:
                     self._ml.levels[0].A = J   # the finest level smooths with the matrix solved
                 self._ml_diag = diag.copy()
