@@ -199,9 +199,14 @@ def build_hierarchy(A: sp.csr_matrix, aggregation: Aggregation | None = None) ->
     no Arnoldi estimate of the spectral radius, no dense BLAS), R = P^T and the Galerkin
     coarse operators R A P, down to a coarse level of at most 100 unknowns (its dense solve is
     trivial), written here on CSR matrices: pyamg forms the same operators as 1x1-block BSR
-    matrices, whose conversions and Python-level canonicalisation took a third of its
-    set-up (67 against 45 ms at full scale; the operators agree to 1e-15). ``aggregation``
-    keeps the aggregates from one call to the next (``Aggregation``); None aggregates afresh.
+    matrices, whose conversions and canonicalisation cost (at full scale: 67 ms a set-up
+    through pyamg with its BSR duplicates summed by scipy's CSR routine, the ninth session's
+    way; 55 ms here, 47 ms with the aggregates kept). The finest level's P and the first
+    coarse operator are pyamg's to the bit; the coarse levels are aggregated in sorted index
+    order (pyamg aggregates its BSR products in their storage order), a different but
+    equally good aggregation (166 and 10 coarse unknowns instead of 164 and 9; the same
+    V-cycles per interval in the full-scale replay). ``aggregation`` keeps the aggregates from
+    one call to the next (``Aggregation``); None aggregates afresh.
 
     ``vcycle`` sweeps with ``GaussSeidel`` (one object per level: ``level.smoother``): a
     forward Gauss-Seidel sweep before and a backward one after keep the V-cycle symmetric (a
