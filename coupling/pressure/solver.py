@@ -724,15 +724,13 @@ class PressureSolver:
         def full_jacobian() -> sp.csr_matrix:
             """The whole Jacobian at the current P without the advection's inflow coupling (its
             symmetric part: diffusion, storage and outflow on the diagonal), for an AMG set-up."""
-            if not self._split_rows:
-                data = self._assemble(ent_K, band)
-                data[self._slot_diag] += jd
-                return self._matrix(data)
+            rows_data = data_K.copy()
+            rows_data[self._slot_diag_rows] += jd
+            if not self._split_rows:              # this rank's rows are all the rows
+                return self._matrix(rows_data)
             # a shared solve: each rank's rows (the same numbers as the whole grid's assembly,
             # tests/unit/test_pressure_band.py), gathered on every rank
             from mpi4py import MPI
-            rows_data = data_K.copy()
-            rows_data[self._slot_diag_rows] += jd
             data = np.empty(self._indices.size)
             self._comm.Allgatherv(rows_data, [data, self._entry_counts, self._entry_displs, MPI.DOUBLE])
             return self._matrix(data)
