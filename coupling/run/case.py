@@ -193,9 +193,10 @@ class NumericsParams:
         core to spare (as many ranks as CPUs on a node) the same pressure is solved in turn,
         with the same numbers: the thread would slow the rank whose core it shares.
     share_pressure_solve : under ``mpirun`` with no core to spare for the solve's thread (as
-        many ranks as cores), every rank takes part in the pressure solve: CG and the
-        V-cycle's large levels are distributed over the ranks, the Newton iteration is
-        replicated (coupling/pressure/distributed.py). The pressures then differ from a
+        many ranks as cores), every rank takes part in the pressure solve: CG, BiCGStab, the
+        V-cycle's large levels and the assembly (each rank on its band of grid rows) are
+        distributed over the ranks, the Newton updates and the AMG set-up replicated
+        (coupling/pressure/distributed.py). The pressures then differ from a
         1-rank run's within the solver tolerance (a different smoother at the ranks' band
         edges). false: rank 0 solves alone while the others wait (a 1-rank run's numbers).
     solver_rank_share : under ``mpirun -np 2`` with the overlapped solve on a second thread
