@@ -2,12 +2,17 @@
 
 Runs the same packing, steps and drag in one process, side by side:
 
-  plain LIGGGHTS            no fix plate_friction
-  default every N           the fix's default: its own ``compute stress/atom ... pair``
-                            (the pair style tallies the per-atom virial on every step
-                            with a fresh stress)
-  stress own every N        keyword ``stress own``: the fix accumulates the contact virial
-                            itself in a pass over the pair style's neighbour list
+  plain LIGGGHTS            pair_style gran, no fix plate_friction
+  default every N           pair_style gran and the fix's default: its own ``compute
+                            stress/atom ... pair`` (the pair style tallies the per-atom
+                            virial on every step with a fresh stress)
+  stress own every N        pair_style gran, keyword ``stress own``: the fix accumulates the
+                            contact virial itself in a pass over the pair style's neighbour list
+  pair every N              pair_style gran/heleshaw (the project's input script since the
+                            eleventh session) and the fix's default: the pair style's own loop
+                            tallies the in-plane contact stress the fix reads, no per-atom virial
+  gran/heleshaw, no fix     pair_style gran/heleshaw alone: how much of the difference is its
+                            loop against LIGGGHTS's, not the stress
 
 the modes run back to back in each of several rounds (the median of the rounds' ratios is
 the figure: the machine is shared, and its speed drifts from one round to the next), each run
@@ -21,12 +26,14 @@ friction loop without any stress. Measured (40 000 grains, 500 steps, 9 rounds, 
 time, seventh session): plain 1.00 : default 1.17 : stress own 1.39 : friction loop alone
 1.06-1.08; the default was 1.23-1.24 before the loop took two grains per packed division
 (plate_friction_law.h) and 1.33 before it read the pair style's per-atom virial directly. The
-default minus the friction loop (about 0.10) is the pair style's per-atom virial tally. The packing
+default minus the friction loop (about 0.10) is the pair style's per-atom virial tally, which
+pair_style gran/heleshaw replaces by two sums in its own loop (README's performance table for
+the eleventh session's figures). The packing
 is a square lattice of polydisperse discs (diameters 1.00-1.04 mm at 1 mm spacing, so every
 grain has its 4 neighbours in contact), gently pulled toward the centre.
 
     .venv/bin/python bench/bench_plate_friction.py [--side 200] [--steps 500] [--repeats 9]
-                                                   [--every 1 4] [--stress default own]
+                                                   [--every 1 4] [--stress default own pair]
                                                    [--no-refresh] [--gamma 0]
 Targets: issue 2, the default at every 1 costs at most 30 % extra; issue 11, at most 15 %.
 """
@@ -97,24 +104,28 @@ def main() -> None:
                          "the trajectory is plain LIGGGHTS's, so the ratio is the fix's cost alone)")
     ap.add_argument("--every", type=int, nargs="+", default=[1],
                     help="stress refresh intervals of the fix to time")
-    ap.add_argument("--stress", nargs="+", default=["default", "own"],
+    ap.add_argument("--stress", nargs="+", default=["default", "own", "pair"],
                     help="stress sources to time: default (compute stress/atom), own (the fix's "
-                         "own pass)")
+                         "own pass), pair (pair_style gran/heleshaw's own loop)")
     ap.add_argument("--no-refresh", action="store_true",
                     help="also time the fix that never refreshes its stress (the friction loop alone)")
     args = ap.parse_args()
     x, y, r = build(args.side)
     tmp = Path(tempfile.mkdtemp())
     half = 0.5 * args.side * 1e-3 + 5e-3
-    modes: dict[str, tuple[int, str] | None] = {"plain LIGGGHTS": None}
+    # mode -> (every or None: no fix, keyword stress, pair style)
+    modes: dict[str, tuple[int | None, str, str]] = {"plain LIGGGHTS": (None, "", "gran")}
     for k in args.every:
         for st in args.stress:
-            modes[f"{st} every {k}"] = (k, "" if st == "default" else f" stress {st}")
+            modes[f"{st} every {k}"] = (k, f" stress {st}" if st == "own" else "",
+                                        "gran/heleshaw" if st == "pair" else "gran")
     if args.no_refresh:
-        modes["no refresh (friction loop)"] = (1000000, "")
+        modes["no refresh (friction loop)"] = (1000000, "", "gran")
+    if "pair" in args.stress:
+        modes["gran/heleshaw, no fix"] = (None, "", "gran/heleshaw")
     times: dict[str, list[tuple[float, float]]] = {m: [] for m in modes}
     with open_scene(tmp, x, y, r, box=(-half, half, -half, half), kn_N_per_m=1000.0,
-                    gamman_per_s=2e4, dt_s=5e-6) as lmp:
+                    gamman_per_s=2e4, dt_s=5e-6, pair_style="gran") as lmp:
         n = lmp.natoms
         set_radial_pull(lmp, x, y)
         lmp.command("thermo_style custom step atoms")  # the layer script prints f_fric
@@ -124,10 +135,14 @@ def main() -> None:
         # other steps of each run, and the runs' trajectories would part by round-off
         lmp.command("atom_modify sort 0 0.0")
         state = save_state(lmp)
+        pair_now = "gran"
         for _ in range(args.repeats):
-            for mode, spec in modes.items():
-                if spec is not None:
-                    every, stress = spec
+            for mode, (every, stress, pair) in modes.items():
+                if pair != pair_now:
+                    lmp.commands(f"pair_style {pair} model hooke/stiffness tangential no_history\n"
+                                 "pair_coeff * *")
+                    pair_now = pair
+                if every is not None:
                     lmp.commands("unfix integ\nunfix e2d\n"
                                  f"fix fric mobile plate_friction gamma {args.gamma} lambda 1.0 gap 0.001 "
                                  f"every {every}{stress}\n"
@@ -136,7 +151,7 @@ def main() -> None:
                 lmp.command("run 0")                   # re-init with the new fix list, new lists
                 set_radial_pull(lmp, x, y)
                 times[mode].append(time_run(lmp, args.steps))
-                if spec is not None:
+                if every is not None:
                     lmp.command("unfix fric")          # deletes the default's compute too
     wall = {m: min(t[0] for t in ts) for m, ts in times.items()}
     cpu = {m: min(t[1] for t in ts) for m, ts in times.items()}

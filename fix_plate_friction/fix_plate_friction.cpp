@@ -27,7 +27,10 @@
    virial on every step with a fresh stress (keyword every): the pair style
    then tallies it in its force loop (Pair::ev_tally_xyz). With keyword
    stress ID the named compute stress/atom is used instead. Either works with
-   any pair style.
+   any pair style. With pair_style gran/heleshaw (pair_gran_heleshaw.cpp, the
+   project's layer script) running its own loop, the default reads the xx, yy
+   sums that loop tallies on every step instead (pair_stress_): the same bits,
+   no per-atom virial.
 
    With keyword 'stress own' (so a user compute cannot be called 'own') the
    fix accumulates s_xx and s_yy itself instead, in one pass over the
@@ -101,6 +104,7 @@
 #include "neigh_request.h"
 #include "pair_gran.h"
 #include "fix_property_global.h"
+#include "pair_gran_heleshaw.h"
 
 using namespace LAMMPS_NS;
 using namespace FixConst;
@@ -164,7 +168,7 @@ FixPlateFriction::FixPlateFriction(LAMMPS *lmp, int narg, char **arg) :
   Fix(lmp, narg, arg),
   gravity_given_(0), every_(1),
   id_stress_(NULL), own_stress_(0), own_virial_(0), stress_(NULL),
-  list_(NULL), pair_(NULL), virial_(NULL), nmax_virial_(0),
+  list_(NULL), pair_(NULL), pair_stress_(NULL), virial_(NULL), nmax_virial_(0),
   ntypes_(0), kn_(NULL), gamman_(NULL), gammat_(NULL), xmu_(NULL), tangential_(0), uniform_(0),
   peratom_(NULL), totals_reduced_(0)
 {
@@ -297,6 +301,7 @@ int FixPlateFriction::setmask()
 void FixPlateFriction::init()
 {
   char msg[512];
+  pair_stress_ = NULL;
   if (!own_virial_) {
     int icompute = modify->find_compute(id_stress_);
     if (icompute < 0) {
@@ -308,6 +313,13 @@ void FixPlateFriction::init()
       snprintf(msg, sizeof(msg), "compute '%s' must be of style stress/atom, not %s",
                id_stress_, stress_->style);
       error->fix_error(FLERR, this, msg);
+    }
+    // our compute and pair_style gran/heleshaw with its own loop (decided in the pair's
+    // init_style, which runs before the fixes' init): the contact stress it tallies on
+    // every step, without the per-atom virial (pair_gran_heleshaw.cpp)
+    if (own_stress_) {
+      pair_stress_ = dynamic_cast<PairGranHeleshaw *>(force->pair);
+      if (pair_stress_ && !pair_stress_->fast()) pair_stress_ = NULL;
     }
   } else {
     stress_ = NULL;
@@ -351,7 +363,8 @@ void FixPlateFriction::init_own_virial()
   // friction, the multicontact radius correction) would make the stress wrong, so it
   // is an error. The default (compute stress/atom) never comes here.
   PairGran *pg = NULL;
-  if (force->pair && force->pair_style && strcmp(force->pair_style, "gran") == 0)
+  if (force->pair && force->pair_style &&
+      (strcmp(force->pair_style, "gran") == 0 || strcmp(force->pair_style, "gran/heleshaw") == 0))
     pg = dynamic_cast<PairGran *>(force->pair);
   if (!pg || !pg->contact_match("surface", "default") ||
       !pg->contact_match("normal", "hooke/stiffness") ||
@@ -437,6 +450,19 @@ heleshaw::StressSource FixPlateFriction::refresh_stress()
   if (!stress_) {
     compute_own_virial();
     return heleshaw::stress_rows(virial_, 2);
+  }
+  if (pair_stress_) {
+    // the pair style's contact virial xx, yy, accumulated as Pair::vatom[i][0..1] is:
+    // read with the compute's operations (0.0 + v, * -nktv2p), the bits of the default
+    if (pair_stress_->contact_virial_step() != update->ntimestep) {
+      char msg[256], step[32];
+      snprintf(step, sizeof(step), BIGINT_FORMAT, update->ntimestep);
+      snprintf(msg, sizeof(msg), "pair_style gran/heleshaw did not tally the contact stress on step %s (%s)",
+               step, "LIGGGHTS's own loop ran: a compute pair/gran/local or stored contact forces");
+      error->fix_error(FLERR, this, msg);
+    }
+    heleshaw::StressSource s = {pair_stress_->contact_virial(), 2, 1, -force->nktv2p};
+    return s;
   }
   // LIGGGHTS's protocol for a compute that a fix invokes (as fix ave/atom, ave/time do):
   // clear the computes' invoked flags, invoke it unless invoked already, then ask for the

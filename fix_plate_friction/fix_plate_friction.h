@@ -61,6 +61,9 @@ class FixPlateFriction : public Fix {
   class Compute *stress_;
   class NeighList *list_;     // copy of the granular pair's list (stress own)
   class PairGran *pair_;
+  // pair_style gran/heleshaw with its own loop: the contact virial it tallies on every step
+  // (default path only: no keyword stress), read instead of the pair's per-atom virial
+  class PairGranHeleshaw *pair_stress_;
   double **virial_;     // own per-atom pair virial xx, yy (owned + ghosts), 'stress own'
   int nmax_virial_;
   int ntypes_;          // contact parameters per type pair, (ntypes_+1)^2, row-major
@@ -165,6 +168,14 @@ E: needs the contact parameter '%s' (fix property/global %s peratomtypepair) of 
 
 'stress own' reads kn, gamman, gammat and coefficientFriction from their fix
 property/global peratomtypepair.
+
+E: pair_style gran/heleshaw did not tally the contact stress on step %s (%s)
+
+With pair_style gran/heleshaw and no keyword stress the fix reads the contact stress
+that the pair style's own loop tallies on every step. On this step LIGGGHTS's loop ran
+instead: something asked for per-contact data after the run was set up (a compute
+pair/gran/local, stored contact forces). Use pair_style gran with it (the fix then
+takes the per-atom virial), or leave that out.
 
 E: internal error: no neighbour list
 

@@ -41,22 +41,12 @@
 #include "fix.h"
 #include "fix_external.h"
 #include "atom.h"
-// contact_model_constants.h (included by the factories' utils.h) lists the contact
-// models from style_*.h files that a LIGGGHTS build tree generates and the installed
-// headers lack; utils.h uses only the four *_OFF constants of it, defined here with
-// its values (internal linkage, as there).
-#define CONTACT_MODEL_CONSTANTS_H_
-namespace LIGGGHTS {
-namespace ContactModels {
-static const int NORMAL_OFF = 9;
-static const int TANGENTIAL_OFF = 0;
-static const int COHESION_OFF = 0;
-static const int ROLLING_OFF = 0;
-}
-}
+#include "liggghts_granular_compat.h"
 #include "granular_pair_style.h"
 #include "granular_wall.h"
 #include "fix_plate_friction.h"
+#include "pair_gran_heleshaw.h"
+#include "force.h"
 #include "screen_filter.h"
 
 using namespace LAMMPS_NS;
@@ -150,6 +140,9 @@ TablesBaseline<WallTables, WallStylesTag, WallSelectorsTag> g_wall_tables;
 template <typename T>
 Fix *create_fix(LAMMPS *lmp, int narg, char **arg) { return new T(lmp, narg, arg); }
 
+template <typename T>
+Pair *create_pair(LAMMPS *lmp) { return new T(lmp); }
+
 // --- LIGGGHTS errors when its screen output is off ------------------------
 // LIGGGHTS ends the process on an input error (Error::all: exit(1); Error::one:
 // MPI_Abort) after writing "ERROR ..." to its screen stream -- and Error::one
@@ -164,14 +157,15 @@ std::map<void *, FILE *> g_filters;
 
 extern "C" {
 
-/* Register the project's fix styles in this LIGGGHTS instance.
-   Returns the number of styles registered. */
+/* Register the project's fix and pair styles in this LIGGGHTS instance
+   (Force::pair_map is public). Returns the number of styles registered. */
 int heleshaw_register_fixes(void *handle)
 {
   LAMMPS *lmp = static_cast<LAMMPS *>(handle);
   FixMap *map = lmp->modify->*get_member(ModifyFixMapTag());
   (*map)["plate_friction"] = &create_fix<FixPlateFriction>;
-  return 1;
+  (*lmp->force->pair_map)["gran/heleshaw"] = &create_pair<PairGranHeleshaw>;
+  return 2;
 }
 
 /* Call before every lammps_open(): puts the process-wide granular pair and wall
@@ -191,6 +185,19 @@ int heleshaw_has_fix_style(void *handle, const char *style)
   LAMMPS *lmp = static_cast<LAMMPS *>(handle);
   FixMap *map = lmp->modify->*get_member(ModifyFixMapTag());
   return map->find(style) != map->end() ? 1 : 0;
+}
+
+/* Whether the pair style tallies the plate stress itself (pair_style gran/heleshaw,
+   pair_gran_heleshaw.cpp) in this run: 1 its own loop runs, 0 it is gran/heleshaw but
+   LIGGGHTS's loop runs (why: *reason, a static string), -1 another pair style or none.
+   Valid once a run has been set up (init). */
+int heleshaw_pair_stress(void *handle, const char **reason)
+{
+  LAMMPS *lmp = static_cast<LAMMPS *>(handle);
+  PairGranHeleshaw *pair = dynamic_cast<PairGranHeleshaw *>(lmp->force->pair);
+  if (reason) *reason = pair ? pair->slow_reason() : "not pair_style gran/heleshaw";
+  if (!pair) return -1;
+  return pair->fast() ? 1 : 0;
 }
 
 /* The per-atom force array of a "fix external pf/array" (rows = local

@@ -126,6 +126,7 @@ def load_plugin(comm=None):
     sig = {
         "heleshaw_register_fixes": (ctypes.c_int, [ctypes.c_void_p]),
         "heleshaw_has_fix_style": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_char_p]),
+        "heleshaw_pair_stress": (ctypes.c_int, [ctypes.c_void_p, ctypes.POINTER(ctypes.c_char_p)]),
         "heleshaw_fix_external_forces": (c_double_p, [ctypes.c_void_p, ctypes.c_char_p]),
         "heleshaw_fix_peratom_array": (c_double_p, [ctypes.c_void_p, ctypes.c_char_p, c_int_p]),
         "heleshaw_screen_errors_only": (ctypes.c_int, [ctypes.c_void_p]),
@@ -224,6 +225,14 @@ class Liggghts(DemEngine):
                 raise KeyError(f"fix {fix_id!r} has no per-atom array")
             return np.zeros((0, max(ncols.value, 1)))
         return np.ctypeslib.as_array(ptr, shape=(n, ncols.value))
+
+    def pair_stress(self) -> tuple[int, str | None]:
+        """Whether pair_style gran/heleshaw tallies the plate stress in its own loop in this
+        run: (1, None) it does, (0, why not) LIGGGHTS's loop runs, (-1, ...) another pair
+        style. Valid once a run has been set up."""
+        why = ctypes.c_char_p()
+        state = int(self._plugin.heleshaw_pair_stress(self._handle(), ctypes.byref(why)))
+        return state, (why.value.decode() if why.value else None)
 
     def external_forces(self, fix_id: str) -> np.ndarray:
         """Writable (nlocal, 3) view of the force array of ``fix ID group external pf/array N`` [N]."""

@@ -206,6 +206,13 @@ class NumericsParams:
         simulation box is padded on one side so that LIGGGHTS's even split of it cuts the
         layer there (rank 0 takes the low-x side), and the two ranks wait less for each other
         (bench/bench_scaling.py). 1 = the even split; ignored on other rank counts.
+    pair_style : the LIGGGHTS contact pair style: "gran/heleshaw" (default: the project's
+        plugin, pair_style gran with the same forces to the bit, whose own loop for the
+        frictionless hooke/stiffness contact also tallies the in-plane stress that fix
+        plate_friction reads every step; 0.70x the DEM time of "gran" with the fix,
+        bench/bench_plate_friction.py, tests/integration/test_pair_gran_heleshaw.py) or
+        "gran" (LIGGGHTS's own loop, the fix reading its per-atom virial). With
+        contact_friction > 0 gran/heleshaw runs LIGGGHTS's loop. Ignored by the LAMMPS engine.
     relax_s : longest DEM time before the valve opens [s]: the packing, made with the softer
         contacts of the preparation, relaxes its residual overlaps with this case's contacts
         and no gas until the plate friction holds every grain; the injection (t = 0) starts
@@ -239,8 +246,11 @@ class NumericsParams:
     smoothing_confined: bool = True
     contact_friction: float = 0.0
     gas_sees_solid_motion: bool = True
+    pair_style: str = "gran/heleshaw"
 
     def __post_init__(self):
+        if self.pair_style not in ("gran/heleshaw", "gran"):
+            raise ValueError(f"pair_style must be \"gran/heleshaw\" or \"gran\", got {self.pair_style!r}")
         if not (math.isfinite(self.contact_friction) and 0 <= self.contact_friction <= 2):
             raise ValueError(f"contact_friction must lie in [0, 2], got {self.contact_friction!r}")
         require_positive(self, "kn_N_per_m", "dt_s", "cell_size_m", "skin_m", "max_overlap_fraction")

@@ -250,7 +250,7 @@ class InjectionRun:
             "lambda": repr(case.friction.janssen_lambda), "gap_m": repr(cell.gap_m),
             "gravity_m_s2": repr(case.friction.gravity_m_s2), "stress_every": case.friction.stress_every,
             "stress_volume": case.friction.stress_volume, "density_kg_m2": repr(self.density),
-            **contact_friction_variables(nm)})
+            "pair_style": nm.pair_style, **contact_friction_variables(nm)})
         lmp.file(engine.input_script(LAYER_SCRIPT_NAME))
         # the open rim: grains whose centre passed it are removed (paper section II)
         lmp.command(f"region beyond_rim cylinder z 0 0 {cell.r_out_m!r} INF INF side out units box")

@@ -126,11 +126,12 @@ def test_header_lists_exactly_the_messages_of_the_code(engine, header_path, cpp_
 
 
 def test_the_engines_share_their_messages():
-    """The LAMMPS fix says what the LIGGGHTS fix says, less those of 'stress own' (LIGGGHTS's
-    only), plus the one message saying so."""
+    """The LAMMPS fix says what the LIGGGHTS fix says, less those of 'stress own' and of
+    pair_style gran/heleshaw (LIGGGHTS's only), plus the one message saying so."""
     liggghts, lammps = set(cpp_messages(CPP)["E"]), set(cpp_messages(LAMMPS_CPP)["E"])
     only_liggghts, only_lammps = sorted(liggghts - lammps), sorted(lammps - liggghts)
-    assert all("stress own" in m or "neighbour list" in m for m in only_liggghts), only_liggghts
+    assert all("stress own" in m or "neighbour list" in m or "gran/heleshaw" in m
+               for m in only_liggghts), only_liggghts
     assert len(only_lammps) == 1 and "'stress own' is implemented for LIGGGHTS" in only_lammps[0], only_lammps
 
 

@@ -1,0 +1,137 @@
+"""pair_style gran/heleshaw against LIGGGHTS's pair_style gran, with fix plate_friction.
+
+gran/heleshaw is pair_style gran whose own force loop, for the project's frictionless
+hooke/stiffness contact, also tallies the in-plane contact stress that fix plate_friction
+reads on every step (fix_plate_friction/pair_gran_heleshaw.cpp). It must change nothing
+but the cost: the same positions, velocities, forces, P_par (the fix's per-atom column 0)
+and sliding counts TO THE BIT as pair_style gran (whose stress the fix takes from the per-atom
+virial), by atom ID, after each chunk of a jamming run under a central pull with normal
+damping and four frozen grains: with newton pair off (its own loop runs), keyword every 3
+(its own loop, the stress read every third step), and two set-ups in which LIGGGHTS's loop
+must run instead (tangential damping gammat > 0; newton pair on), on 1 rank and on 2.
+
+Run as ``mpirun -np N python test_pair_gran_heleshaw.py OUT.npz`` for the 2-rank case: the
+module doubles as the MPI script (see the bottom).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from dem import REPO, jittered_lattice, open_scene  # noqa: E402
+
+#: (name, newton pair, tangential damping, every, whether gran/heleshaw's own loop runs)
+VARIANTS = [
+    ("newton_off", "off", False, 1, 1),
+    ("every3", "off", False, 3, 1),
+    ("tangential", "off", True, 1, 0),
+    ("newton_on", "on", False, 1, 0),
+]
+CHUNKS = (1500, 400, 400)       # steps; compared after each
+STYLES = ("gran", "gran/heleshaw")
+
+
+def _packing():
+    """256 grains on a jittered lattice, 4 frozen (type 2) grains in the middle."""
+    x, y, r = jittered_lattice(16, 4321)
+    types = np.ones(x.size, int)
+    types[np.argsort(x * x + y * y)[:4]] = 2
+    return x, y, r, types
+
+
+def run_style(tmp: Path, style: str, newton: str, tangential: bool, every: int, comm=None):
+    """Jam the packing with ``pair_style STYLE``; per chunk, by atom ID (rank 0): x, y, vx,
+    vy, fx, fy, P_par, and the sliding count; and gran/heleshaw's pair_stress state."""
+    x, y, r, types = _packing()
+    lines = [f"newton {newton} off"]
+    if tangential:
+        lines += ["fix m_gt all property/global gammat peratomtypepair 2 2e4 2e4 2e4 2e4",
+                  "fix m_cof all property/global coefficientFriction peratomtypepair 2 0.3 0.3 0.3 0.3"]
+    lines += [f"fix fric mobile plate_friction gamma 0.25 lambda 1.0 gap 0.001 every {every}"]
+    rank = 0 if comm is None else comm.Get_rank()
+    out, sliding = [], []
+    with open_scene(tmp, x, y, r, types, box=(-0.015, 0.015, -0.015, 0.015), comm=comm,
+                    kn_N_per_m=1000.0, gamman_per_s=5e3, dt_s=5e-6, pair_style=style) as lmp:
+        lmp.commands(lines)
+        for k, steps in enumerate(CHUNKS):
+            ids = lmp.id - 1
+            f = lmp.external_forces("drag")
+            f[:, :] = 0.0
+            f[:, 0] = -1e-2 * x[ids]
+            f[:, 1] = -1e-2 * y[ids]
+            lmp.command(f"run {steps}" if k == 0 else f"run {steps} pre no post no")
+            cols = np.column_stack([lmp.x[:, 0], lmp.x[:, 1], lmp.v[:, 0], lmp.v[:, 1], lmp.f[:, 0],
+                                    lmp.f[:, 1], lmp.fix_peratom("fric")[:, 0]])
+            local = (lmp.id.copy(), cols.copy())
+            parts = [local] if comm is None else comm.gather(local, root=0)
+            if rank == 0:
+                ids_all = np.concatenate([p[0] for p in parts])
+                c_all = np.concatenate([p[1] for p in parts])
+                out.append(c_all[np.argsort(ids_all)])
+            sliding.append(lmp.fix_scalar("fric"))
+        state, _why = lmp.pair_stress()
+    return (np.array(out) if rank == 0 else None), np.array(sliding), state
+
+
+def run_all(tmp: Path, comm=None) -> dict:
+    res = {}
+    for name, newton, tangential, every, _fast in VARIANTS:
+        for style in STYLES:
+            key = f"{name}_{style.replace('/', '_')}"
+            sub = tmp / key
+            if comm is None or comm.Get_rank() == 0:
+                sub.mkdir(parents=True, exist_ok=True)
+            if comm is not None:
+                comm.Barrier()
+            cols, sliding, state = run_style(sub, style, newton, tangential, every, comm)
+            res[key] = cols
+            res[key + "_sliding"] = sliding
+            res[key + "_state"] = np.array(state)
+    return res
+
+
+def check(res: dict) -> None:
+    for name, _newton, _tangential, _every, fast in VARIANTS:
+        ref, new = res[f"{name}_gran"], res[f"{name}_gran_heleshaw"]
+        assert int(res[f"{name}_gran_state"]) == -1, name
+        assert int(res[f"{name}_gran_heleshaw_state"]) == fast, name
+        # a jammed, moving packing: most grains are under stress, and they moved
+        assert np.count_nonzero(ref[-1][:, 6] > 0.0) > 150, name
+        assert np.abs(ref[-1][:, 2:4]).max() > 0.0, name
+        np.testing.assert_array_equal(new, ref, err_msg=name)
+        np.testing.assert_array_equal(res[f"{name}_gran_heleshaw_sliding"], res[f"{name}_gran_sliding"],
+                                      err_msg=name)
+
+
+def test_gran_heleshaw_equals_gran_one_rank(tmp_path):
+    check(run_all(tmp_path))
+
+
+@pytest.mark.mpi
+def test_gran_heleshaw_equals_gran_two_ranks(tmp_path):
+    out = tmp_path / "two.npz"
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    cmd = ["mpirun", "-np", "2", sys.executable, str(Path(__file__).resolve()), str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, errors="replace", env=env,
+                          timeout=600, cwd=REPO)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    check(dict(np.load(out)))
+
+
+if __name__ == "__main__":                 # the MPI script of the 2-rank test
+    from mpi4py import MPI
+
+    world = MPI.COMM_WORLD
+    tmp = Path(world.bcast(tempfile.mkdtemp() if world.rank == 0 else None, root=0))
+    results = run_all(tmp, world)
+    if world.rank == 0:
+        np.savez(sys.argv[1], **results)
