@@ -95,7 +95,8 @@ class CellGrid:
     @property
     def xc(self) -> NDArray[np.float64]:
         """Cell-centre x coordinates [m], shape (n,)."""
-        return self.x0_m + (np.arange(self.n) + 0.5) * self.h_m  # type: ignore[return-value]  # stubs say floating[Any]
+        # asarray: the numbers unchanged, typed float64 for every numpy's stubs
+        return np.asarray(self.x0_m + (np.arange(self.n) + 0.5) * self.h_m, dtype=np.float64)
 
     @property
     def yc(self) -> NDArray[np.float64]:
@@ -105,7 +106,7 @@ class CellGrid:
     @property
     def edges(self) -> NDArray[np.float64]:
         """Cell edge coordinates [m], shape (n+1,), same in x and y."""
-        return self.x0_m + np.arange(self.n + 1) * self.h_m  # type: ignore[return-value]  # as in xc
+        return np.asarray(self.x0_m + np.arange(self.n + 1) * self.h_m, dtype=np.float64)   # as in xc
 
     @property
     def cell_area_m2(self) -> float:

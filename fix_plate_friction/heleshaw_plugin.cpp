@@ -47,6 +47,7 @@
 #include "fix_plate_friction.h"
 #include "pair_gran_heleshaw.h"
 #include "force.h"
+#include "update.h"
 #include "screen_filter.h"
 
 using namespace LAMMPS_NS;
@@ -198,6 +199,19 @@ int heleshaw_pair_stress(void *handle, const char **reason)
   if (reason) *reason = pair ? pair->slow_reason() : "not pair_style gran/heleshaw";
   if (!pair) return -1;
   return pair->fast() ? 1 : 0;
+}
+
+/* The largest contact overlap of this rank's contacts as a fraction of the smaller
+   diameter (pair_style gran/heleshaw's own loop, pair_gran_heleshaw.h) into *out, from the
+   force computation of the current step: returns 1, or 0 (nothing written) if the pair
+   style's own loop did not run on this step. */
+int heleshaw_pair_max_overlap(void *handle, double *out)
+{
+  LAMMPS *lmp = static_cast<LAMMPS *>(handle);
+  PairGranHeleshaw *pair = dynamic_cast<PairGranHeleshaw *>(lmp->force->pair);
+  if (!pair || !pair->fast() || pair->contact_virial_step() != lmp->update->ntimestep) return 0;
+  *out = pair->max_overlap_fraction();
+  return 1;
 }
 
 /* The per-atom force array of a "fix external pf/array" (rows = local

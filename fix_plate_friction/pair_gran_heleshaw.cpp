@@ -25,8 +25,8 @@
        no fix insert/stream/predefined, no coarse graining;
    and on each force computation that LIGGGHTS asks for the contact forces
    (computeflag), no compute pair/gran/local collects contacts, and no fix stores
-   contact forces. Otherwise LIGGGHTS's own loop (PairGranProxy::compute_force)
-   runs, with nothing tallied here; fix plate_friction then falls back to the
+   contact forces. A model with a contact history is an error (settings()).
+   Otherwise LIGGGHTS's own loop (PairGranProxy::compute_force) runs, with nothing tallied here; fix plate_friction then falls back to the
    per-atom virial (at init) or stops with a message (a step without the tally).
 
    The forces are those of PairGranBase::compute_force with normal model
@@ -59,7 +59,7 @@ using namespace LAMMPS_NS;
 
 PairGranHeleshaw::PairGranHeleshaw(LAMMPS *lmp) :
   PairGranProxy(lmp), plain_settings_(0), fast_(0), slow_reason_("not initialised"), ntypes_(0),
-  kn_(NULL), gamman_(NULL), w_(NULL), nmax_w_(0), w_step_(-1)
+  kn_(NULL), gamman_(NULL), w_(NULL), nmax_w_(0), w_step_(-1), overlap_max_(0.0)
 {
 }
 
@@ -78,6 +78,12 @@ PairGranHeleshaw::~PairGranHeleshaw()
 void PairGranHeleshaw::settings(int narg, char **arg)
 {
   PairGranProxy::settings(narg, arg);
+  // LIGGGHTS's classes for the contact history (fix contact/history, its neighbour list)
+  // find their pair style by the name gran: with a history model (tangential history, ...)
+  // LIGGGHTS's own loop crashes under another name
+  if (is_history())
+    error->all(FLERR, "pair_style gran/heleshaw: this contact model keeps a contact history "
+               "(e.g. tangential history), which gran/heleshaw does not support: use pair_style gran");
   // keyword, value pairs; each (keyword, value) the own loop reproduces
   static const char *const plain[][2] = {
     {"model", "hooke/stiffness"}, {"tangential", "no_history"}, {"surface", "default"},
@@ -200,6 +206,11 @@ void PairGranHeleshaw::compute_own(int eflag, int vflag)
   const double nktv2p = force->nktv2p;
   const int nt = ntypes_ + 1;
   double *w = w_[0];
+  // the deepest overlap, for the run's check at each snapshot (coupling/run/observe.py):
+  // screened with r = sqrt(rsq) and the running maximum, then taken exactly as the
+  // snapshot's check takes it from the positions (hypot, libm's), so the same bits
+  double ovmax = 0.0;
+  const double screen = 1.0 - 1e-9;
 
   const int inum = list->inum;
   const int *ilist = list->ilist;
@@ -249,6 +260,13 @@ void PairGranHeleshaw::compute_own(int eflag, int vflag)
       const double vr3 = vi[2] - vj[2];
       const double vn = vr1 * enx + vr2 * eny + vr3 * enz;
       const double deltan = radsum - r;
+      {
+        const double dmin = 2.0 * (radi < radius[j] ? radi : radius[j]);
+        if (deltan > screen * ovmax * dmin) {
+          const double frac = (radsum - hypot(delx, dely)) / dmin;
+          if (frac > ovmax) ovmax = frac;
+        }
+      }
 
       // normal model hooke/stiffness
       const int k = itype * nt + type[j];
@@ -287,6 +305,7 @@ void PairGranHeleshaw::compute_own(int eflag, int vflag)
         ev_tally_xyz(i, j, nlocal, 0, 0.0, 0.0, dF[0], dF[1], dF[2], delx, dely, delz);
     }
   }
+  overlap_max_ = ovmax;
 }
 
 double PairGranHeleshaw::memory_usage()

@@ -37,6 +37,10 @@ class PairGranHeleshaw : public PairGranProxy {
   bool fast() const { return fast_ != 0; }
   double **contact_virial() const { return w_; }
   bigint contact_virial_step() const { return w_step_; }
+  /* The largest contact overlap of the last own loop (on step contact_virial_step()) as a
+     fraction of the smaller diameter of the pair, (r_i + r_j - hypot(dx, dy)) / (2 min(r_i,
+     r_j)), over this rank's contacts; 0 without contacts. */
+  double max_overlap_fraction() const { return overlap_max_; }
   /* Why the own loop does not run (a static string), NULL when it does. */
   const char *slow_reason() const { return slow_reason_; }
 
@@ -49,6 +53,7 @@ class PairGranHeleshaw : public PairGranProxy {
   double **w_;            // contact virial xx, yy of the owned atoms
   int nmax_w_;
   bigint w_step_;
+  double overlap_max_;
 
   bool per_call_fast();
   void compute_own(int eflag, int vflag);

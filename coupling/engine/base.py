@@ -276,3 +276,9 @@ class DemEngine:
     def external_forces(self, fix_id: str) -> np.ndarray:
         """Writable (nlocal, 3) view of the force array of ``fix ID group external pf/array N`` [N]."""
         raise NotImplementedError
+
+    def max_overlap_fraction(self) -> float | None:
+        """The deepest contact overlap of this rank's contacts as a fraction of the smaller
+        diameter, if the engine's contact loop kept it on the current step; None (the
+        default): the caller measures it from the positions."""
+        return None

@@ -127,6 +127,7 @@ def load_plugin(comm=None):
         "heleshaw_register_fixes": (ctypes.c_int, [ctypes.c_void_p]),
         "heleshaw_has_fix_style": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_char_p]),
         "heleshaw_pair_stress": (ctypes.c_int, [ctypes.c_void_p, ctypes.POINTER(ctypes.c_char_p)]),
+        "heleshaw_pair_max_overlap": (ctypes.c_int, [ctypes.c_void_p, c_double_p]),
         "heleshaw_fix_external_forces": (c_double_p, [ctypes.c_void_p, ctypes.c_char_p]),
         "heleshaw_fix_peratom_array": (c_double_p, [ctypes.c_void_p, ctypes.c_char_p, c_int_p]),
         "heleshaw_screen_errors_only": (ctypes.c_int, [ctypes.c_void_p]),
@@ -233,6 +234,14 @@ class Liggghts(DemEngine):
         why = ctypes.c_char_p()
         state = int(self._plugin.heleshaw_pair_stress(self._handle(), ctypes.byref(why)))
         return state, (why.value.decode() if why.value else None)
+
+    def max_overlap_fraction(self) -> float | None:
+        """The deepest contact overlap of this rank's contacts as a fraction of the smaller
+        diameter, from pair_style gran/heleshaw's loop on the current step (None if it did
+        not run: another pair style, LIGGGHTS's loop)."""
+        out = ctypes.c_double()
+        ok = self._plugin.heleshaw_pair_max_overlap(self._handle(), ctypes.byref(out))
+        return float(out.value) if ok else None
 
     def external_forces(self, fix_id: str) -> np.ndarray:
         """Writable (nlocal, 3) view of the force array of ``fix ID group external pf/array N`` [N]."""

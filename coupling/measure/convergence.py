@@ -48,7 +48,7 @@ def fraction_study(hs: Sequence[float] = (1e-3, 0.5e-3, 0.25e-3, 0.125e-3), seed
     q = S.compact_ring(p0, r_in_m=R_IN, hole_radius_m=R1, front_radius_m=R2)
     q = S.rim_pocket(q, r_out_m=R_OUT, depth_m=8e-3, half_angle_rad=0.4)
     keys = ("A_c_m2", "k", "r_front_m", "r_c_m", "r_d_m")
-    vals = []
+    vals: list[dict[str, Any]] = []
     for h in hs:
         prm = MeasureParams(fraction_h_m=h)
         t = time.perf_counter()

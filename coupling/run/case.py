@@ -212,7 +212,8 @@ class NumericsParams:
         plate_friction reads every step; 0.70x the DEM time of "gran" with the fix,
         bench/bench_plate_friction.py, tests/integration/test_pair_gran_heleshaw.py) or
         "gran" (LIGGGHTS's own loop, the fix reading its per-atom virial). With
-        contact_friction > 0 gran/heleshaw runs LIGGGHTS's loop. Ignored by the LAMMPS engine.
+        contact_friction > 0 (a contact history) the run uses "gran". Ignored by the LAMMPS
+        engine.
     relax_s : longest DEM time before the valve opens [s]: the packing, made with the softer
         contacts of the preparation, relaxes its residual overlaps with this case's contacts
         and no gas until the plate friction holds every grain; the injection (t = 0) starts

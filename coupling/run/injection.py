@@ -110,10 +110,11 @@ def interval_steps(nm, h_m: float, v_max_m_s: float) -> int:
 def contact_friction_variables(nm) -> dict[str, str]:
     """The layer script's variables of the inter-grain friction (numerics.contact_friction):
     none for the paper's frictionless contacts (the script's own defaults, bit for bit), else
-    the history model with kt = (2/7) kn and the normal damping as the tangential one."""
+    the history model with kt = (2/7) kn and the normal damping as the tangential one, with
+    LIGGGHTS's pair gran (gran/heleshaw supports no contact history)."""
     if nm.contact_friction == 0:
         return {}
-    return {"tangential_model": "history", "kt_N_per_m": repr(2.0 / 7.0 * nm.kn_N_per_m),
+    return {"pair_style": "gran", "tangential_model": "history", "kt_N_per_m": repr(2.0 / 7.0 * nm.kn_N_per_m),
             "gammat_per_s": repr(nm.gamman_per_s), "contact_friction": repr(nm.contact_friction)}
 
 

@@ -200,16 +200,25 @@ class RunObserver:
     def observe(self, run, t_s: float, pressure, fields) -> dict[str, Any] | None:
         """Snapshot ``index`` at ``t_s`` [s] of ``run`` (an InjectionRun: its engine, grains
         removed so far, pressure solver, gas budget): write it, measure it, append its row."""
+        from mpi4py import MPI
         lmp, comm = run.lmp, run.comm
         grains = gather_grains(lmp, comm)
         n_sliding = lmp.fix_scalar("fric")
+        # the deepest overlap: kept by pair_style gran/heleshaw's loop on every rank (the same
+        # bits as from the positions, tests/integration/test_pair_gran_heleshaw.py), else
+        # from the gathered positions on rank 0 (a k-d tree of all grains: 0.2-0.4 s at full
+        # scale, the other ranks waiting)
+        local = lmp.max_overlap_fraction()
+        kept = comm.allreduce(local is not None, op=MPI.LAND)
+        overlap_kept = comm.allreduce(local if kept else 0.0, op=MPI.MAX) if kept else None
         index = self.index
         self.index += 1
         if comm.Get_rank() != 0:
             return None
         case, grid = self.case, self.grid
         cell, nm = case.cell, case.numerics
-        overlap = max_overlap_fraction(grains["x_m"], grains["y_m"], grains["r_m"])
+        overlap = (overlap_kept if overlap_kept is not None
+                   else max_overlap_fraction(grains["x_m"], grains["y_m"], grains["r_m"]))
         if overlap > nm.max_overlap_fraction:
             raise NumericalError(f"contact overlap {overlap:.3g} of a diameter at t = {t_s:.5f} s exceeds "
                                  f"max_overlap_fraction = {nm.max_overlap_fraction} (kn_N_per_m = {nm.kn_N_per_m:g} too soft?)")

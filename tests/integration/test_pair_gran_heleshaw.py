@@ -8,7 +8,9 @@ and sliding counts TO THE BIT as pair_style gran (whose stress the fix takes fro
 virial), by atom ID, after each chunk of a jamming run under a central pull with normal
 damping and four frozen grains: with newton pair off (its own loop runs), keyword every 3
 (its own loop, the stress read every third step), and two set-ups in which LIGGGHTS's loop
-must run instead (tangential damping gammat > 0; newton pair on), on 1 rank and on 2.
+must run instead (tangential damping gammat > 0; newton pair on), on 1 rank and on 2. Where
+its own loop runs, the deepest overlap it keeps for the run's snapshot check must equal, to
+the bit, the one measured from the gathered positions (coupling/run/observe.py).
 
 Run as ``mpirun -np N python test_pair_gran_heleshaw.py OUT.npz`` for the 2-rank case: the
 module doubles as the MPI script (see the bottom).
@@ -56,8 +58,10 @@ def run_style(tmp: Path, style: str, newton: str, tangential: bool, every: int, 
         lines += ["fix m_gt all property/global gammat peratomtypepair 2 2e4 2e4 2e4 2e4",
                   "fix m_cof all property/global coefficientFriction peratomtypepair 2 0.3 0.3 0.3 0.3"]
     lines += [f"fix fric mobile plate_friction gamma 0.25 lambda 1.0 gap 0.001 every {every}"]
+    from coupling.run.observe import max_overlap_fraction
+
     rank = 0 if comm is None else comm.Get_rank()
-    out, sliding = [], []
+    out, sliding, overlaps = [], [], []
     with open_scene(tmp, x, y, r, types, box=(-0.015, 0.015, -0.015, 0.015), comm=comm,
                     kn_N_per_m=1000.0, gamman_per_s=5e3, dt_s=5e-6, pair_style=style) as lmp:
         lmp.commands(lines)
@@ -70,15 +74,22 @@ def run_style(tmp: Path, style: str, newton: str, tangential: bool, every: int, 
             lmp.command(f"run {steps}" if k == 0 else f"run {steps} pre no post no")
             cols = np.column_stack([lmp.x[:, 0], lmp.x[:, 1], lmp.v[:, 0], lmp.v[:, 1], lmp.f[:, 0],
                                     lmp.f[:, 1], lmp.fix_peratom("fric")[:, 0]])
-            local = (lmp.id.copy(), cols.copy())
+            kept = lmp.max_overlap_fraction()
+            local = (lmp.id.copy(), cols.copy(), lmp.radius.copy(), kept)
             parts = [local] if comm is None else comm.gather(local, root=0)
             if rank == 0:
                 ids_all = np.concatenate([p[0] for p in parts])
                 c_all = np.concatenate([p[1] for p in parts])
+                r_all = np.concatenate([p[2] for p in parts])
                 out.append(c_all[np.argsort(ids_all)])
+                kept_all = [p[3] for p in parts]
+                overlaps.append([np.nan if None in kept_all else max(kept_all),
+                                 max_overlap_fraction(c_all[:, 0], c_all[:, 1], r_all)])
             sliding.append(lmp.fix_scalar("fric"))
         state, _why = lmp.pair_stress()
-    return (np.array(out) if rank == 0 else None), np.array(sliding), state
+    if rank != 0:
+        return None, np.array(sliding), state, None
+    return np.array(out), np.array(sliding), state, np.array(overlaps)
 
 
 def run_all(tmp: Path, comm=None) -> dict:
@@ -91,10 +102,11 @@ def run_all(tmp: Path, comm=None) -> dict:
                 sub.mkdir(parents=True, exist_ok=True)
             if comm is not None:
                 comm.Barrier()
-            cols, sliding, state = run_style(sub, style, newton, tangential, every, comm)
+            cols, sliding, state, overlaps = run_style(sub, style, newton, tangential, every, comm)
             res[key] = cols
             res[key + "_sliding"] = sliding
             res[key + "_state"] = np.array(state)
+            res[key + "_overlaps"] = overlaps
     return res
 
 
@@ -109,6 +121,13 @@ def check(res: dict) -> None:
         np.testing.assert_array_equal(new, ref, err_msg=name)
         np.testing.assert_array_equal(res[f"{name}_gran_heleshaw_sliding"], res[f"{name}_gran_sliding"],
                                       err_msg=name)
+        kept, measured = res[f"{name}_gran_heleshaw_overlaps"].T
+        assert np.all(measured > 1e-3), name          # the pull presses the grains together
+        if fast:      # the loop's deepest overlap is the positions' one, to the bit
+            np.testing.assert_array_equal(kept, measured, err_msg=name)
+        else:         # LIGGGHTS's loop keeps none
+            assert np.all(np.isnan(kept)), name
+        assert np.all(np.isnan(res[f"{name}_gran_overlaps"][:, 0])), name
 
 
 def test_gran_heleshaw_equals_gran_one_rank(tmp_path):
@@ -125,6 +144,27 @@ def test_gran_heleshaw_equals_gran_two_ranks(tmp_path):
                           timeout=600, cwd=REPO)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     check(dict(np.load(out)))
+
+
+def test_gran_heleshaw_refuses_a_contact_history(tmp_path):
+    """LIGGGHTS's contact-history classes find their pair style by the name gran: with a
+    history model gran/heleshaw stops with a message that says to use pair_style gran (a
+    crash before the check)."""
+    x, y, r, _ = _packing()
+    with open_scene(tmp_path, x[:2], y[:2], r[:2]):     # writes scene.data
+        pass
+    script = tmp_path / "history.in"
+    script.write_text(f"""
+variable data_file string {tmp_path / 'scene.data'}
+include {REPO / 'liggghts_inputs' / 'hele_shaw_layer.in'}
+pair_style gran/heleshaw model hooke/stiffness tangential history
+pair_coeff * *
+run 1
+""")
+    proc = subprocess.run([sys.executable, "-m", "coupling.cli", "liggghts", str(script)],
+                          capture_output=True, text=True, errors="replace", cwd=tmp_path, timeout=120)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0 and "gran/heleshaw does not support: use pair_style gran" in out, out
 
 
 if __name__ == "__main__":                 # the MPI script of the 2-rank test
