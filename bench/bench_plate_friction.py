@@ -13,6 +13,8 @@ Runs the same packing, steps and drag in one process, side by side:
                             tallies the in-plane contact stress the fix reads, no per-atom virial
   gran/heleshaw, no fix     pair_style gran/heleshaw alone: how much of the difference is its
                             loop against LIGGGHTS's, not the stress
+  project's DEM every N     pair every N with fix nve instead of nve/sphere, as the project's
+                            run integrates its torque-free frictionless grains (the same x, v)
 
 the modes run back to back in each of several rounds (the median of the rounds' ratios is
 the figure: the machine is shared, and its speed drifts from one round to the next), each run
@@ -113,16 +115,18 @@ def main() -> None:
     x, y, r = build(args.side)
     tmp = Path(tempfile.mkdtemp())
     half = 0.5 * args.side * 1e-3 + 5e-3
-    # mode -> (every or None: no fix, keyword stress, pair style)
-    modes: dict[str, tuple[int | None, str, str]] = {"plain LIGGGHTS": (None, "", "gran")}
+    # mode -> (every or None: no fix, keyword stress, pair style, integrator)
+    modes: dict[str, tuple[int | None, str, str, str]] = {"plain LIGGGHTS": (None, "", "gran", "nve/sphere")}
     for k in args.every:
         for st in args.stress:
             modes[f"{st} every {k}"] = (k, f" stress {st}" if st == "own" else "",
-                                        "gran/heleshaw" if st == "pair" else "gran")
+                                        "gran/heleshaw" if st == "pair" else "gran", "nve/sphere")
+        if "pair" in args.stress:
+            modes[f"project's DEM every {k}"] = (k, "", "gran/heleshaw", "nve")
     if args.no_refresh:
-        modes["no refresh (friction loop)"] = (1000000, "", "gran")
+        modes["no refresh (friction loop)"] = (1000000, "", "gran", "nve/sphere")
     if "pair" in args.stress:
-        modes["gran/heleshaw, no fix"] = (None, "", "gran/heleshaw")
+        modes["gran/heleshaw, no fix"] = (None, "", "gran/heleshaw", "nve/sphere")
     times: dict[str, list[tuple[float, float]]] = {m: [] for m in modes}
     with open_scene(tmp, x, y, r, box=(-half, half, -half, half), kn_N_per_m=1000.0,
                     gamman_per_s=2e4, dt_s=5e-6, pair_style="gran") as lmp:
@@ -137,16 +141,16 @@ def main() -> None:
         state = save_state(lmp)
         pair_now = "gran"
         for _ in range(args.repeats):
-            for mode, (every, stress, pair) in modes.items():
+            for mode, (every, stress, pair, integrator) in modes.items():
                 if pair != pair_now:
                     lmp.commands(f"pair_style {pair} model hooke/stiffness tangential no_history\n"
                                  "pair_coeff * *")
                     pair_now = pair
+                lmp.commands("unfix integ\nunfix e2d")
                 if every is not None:
-                    lmp.commands("unfix integ\nunfix e2d\n"
-                                 f"fix fric mobile plate_friction gamma {args.gamma} lambda 1.0 gap 0.001 "
-                                 f"every {every}{stress}\n"
-                                 "fix integ mobile nve/sphere\nfix e2d all enforce2d")
+                    lmp.command(f"fix fric mobile plate_friction gamma {args.gamma} lambda 1.0 gap 0.001 "
+                                f"every {every}{stress}")
+                lmp.commands(f"fix integ mobile {integrator}\nfix e2d all enforce2d")
                 restore_state(lmp, state)              # every mode runs the same steps
                 lmp.command("run 0")                   # re-init with the new fix list, new lists
                 set_radial_pull(lmp, x, y)

@@ -97,4 +97,5 @@ def fill_commands(friction, gap_m: float, stage: str, start_step: int = 0, ramp_
     else:
         out += ["unfix fill_gravity",
                 f"fix fric mobile plate_friction {common} gravity {friction.gravity_m_s2!r}"]
-    return out + ["fix integ mobile nve/sphere", "fix e2d all enforce2d"]
+    # the layer script's integrator (variable integrator: nve/sphere, or nve, injection.py)
+    return out + ["fix integ mobile ${integrator}", "fix e2d all enforce2d"]

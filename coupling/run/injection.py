@@ -107,6 +107,14 @@ def interval_steps(nm, h_m: float, v_max_m_s: float) -> int:
     return max(nm.min_steps_per_coupling, min(n, nm.steps_per_coupling))
 
 
+def integrator_name(case) -> str:
+    """The layer script's integrator: LIGGGHTS's frictionless contacts (the paper's) exert no
+    torque, the spins stay 0, and fix nve's translation is nve/sphere's, the same operations:
+    the same positions and velocities to the bit (tests/integration/test_pair_gran_heleshaw.py)
+    without the spins' two divisions per grain and half step; nve/sphere otherwise."""
+    return "nve" if case.engine.name == "liggghts" and case.numerics.contact_friction == 0 else "nve/sphere"
+
+
 def contact_friction_variables(nm) -> dict[str, str]:
     """The layer script's variables of the inter-grain friction (numerics.contact_friction):
     none for the paper's frictionless contacts (the script's own defaults, bit for bit), else
@@ -251,7 +259,7 @@ class InjectionRun:
             "lambda": repr(case.friction.janssen_lambda), "gap_m": repr(cell.gap_m),
             "gravity_m_s2": repr(case.friction.gravity_m_s2), "stress_every": case.friction.stress_every,
             "stress_volume": case.friction.stress_volume, "density_kg_m2": repr(self.density),
-            "pair_style": nm.pair_style, **contact_friction_variables(nm)})
+            "pair_style": nm.pair_style, "integrator": integrator_name(case), **contact_friction_variables(nm)})
         lmp.file(engine.input_script(LAYER_SCRIPT_NAME))
         # the open rim: grains whose centre passed it are removed (paper section II)
         lmp.command(f"region beyond_rim cylinder z 0 0 {cell.r_out_m!r} INF INF side out units box")

@@ -2,8 +2,10 @@
 
 gran/heleshaw is pair_style gran whose own force loop, for the project's frictionless
 hooke/stiffness contact, also tallies the in-plane contact stress that fix plate_friction
-reads on every step (fix_plate_friction/pair_gran_heleshaw.cpp). It must change nothing
-but the cost: the same positions, velocities, forces, P_par (the fix's per-atom column 0)
+reads on every step (fix_plate_friction/pair_gran_heleshaw.cpp); with it the project's run
+integrates the torque-free frictionless grains with fix nve instead of nve/sphere
+(coupling/run/injection.py, integrator_name). Together they must change nothing
+but the cost, against pair_style gran with nve/sphere: the same positions, velocities, forces, P_par (the fix's per-atom column 0)
 and sliding counts TO THE BIT as pair_style gran (whose stress the fix takes from the per-atom
 virial), by atom ID, after each chunk of a jamming run under a central pull with normal
 damping and four frozen grains: with newton pair off (its own loop runs), keyword every 3
@@ -49,7 +51,8 @@ def _packing():
     return x, y, r, types
 
 
-def run_style(tmp: Path, style: str, newton: str, tangential: bool, every: int, comm=None):
+def run_style(tmp: Path, style: str, newton: str, tangential: bool, every: int, comm=None,
+              integrator: str = "nve/sphere"):
     """Jam the packing with ``pair_style STYLE``; per chunk, by atom ID (rank 0): x, y, vx,
     vy, fx, fy, P_par, and the sliding count; and gran/heleshaw's pair_stress state."""
     x, y, r, types = _packing()
@@ -63,7 +66,8 @@ def run_style(tmp: Path, style: str, newton: str, tangential: bool, every: int, 
     rank = 0 if comm is None else comm.Get_rank()
     out, sliding, overlaps = [], [], []
     with open_scene(tmp, x, y, r, types, box=(-0.015, 0.015, -0.015, 0.015), comm=comm,
-                    kn_N_per_m=1000.0, gamman_per_s=5e3, dt_s=5e-6, pair_style=style) as lmp:
+                    kn_N_per_m=1000.0, gamman_per_s=5e3, dt_s=5e-6, pair_style=style,
+                    integrator=integrator) as lmp:
         lmp.commands(lines)
         for k, steps in enumerate(CHUNKS):
             ids = lmp.id - 1
@@ -102,7 +106,10 @@ def run_all(tmp: Path, comm=None) -> dict:
                 sub.mkdir(parents=True, exist_ok=True)
             if comm is not None:
                 comm.Barrier()
-            cols, sliding, state, overlaps = run_style(sub, style, newton, tangential, every, comm)
+            # the reference: LIGGGHTS's pair gran and nve/sphere; gran/heleshaw with nve where the
+            # contacts exert no torque (the project's frictionless case), else nve/sphere
+            integrator = "nve" if style == "gran/heleshaw" and not tangential else "nve/sphere"
+            cols, sliding, state, overlaps = run_style(sub, style, newton, tangential, every, comm, integrator)
             res[key] = cols
             res[key + "_sliding"] = sliding
             res[key + "_state"] = np.array(state)
