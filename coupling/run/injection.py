@@ -482,6 +482,12 @@ class InjectionRun:
         self.timers.dem_s += time.perf_counter() - tc
         return out
 
+    @property
+    def grains_removed_since_forces(self) -> bool:
+        """Whether the engine's atoms changed after its last force computation: grains removed
+        at the open rim (or the engine just opened or reopened); its next run sets it up anew."""
+        return self._need_setup
+
     def _remove_beyond_rim(self) -> int:
         from mpi4py import MPI
         rr = np.hypot(self.lmp.x[:, 0], self.lmp.x[:, 1])

@@ -207,8 +207,9 @@ class RunObserver:
         # the deepest overlap: kept by pair_style gran/heleshaw's loop on every rank (the same
         # bits as from the positions, tests/integration/test_pair_gran_heleshaw.py), else
         # from the gathered positions on rank 0 (a k-d tree of all grains: 0.2-0.4 s at full
-        # scale, the other ranks waiting)
-        local = lmp.max_overlap_fraction()
+        # scale, the other ranks waiting); also when grains left the rim since the loop ran
+        # (its maximum may be a removed grain's)
+        local = None if run.grains_removed_since_forces else lmp.max_overlap_fraction()
         kept = comm.allreduce(local is not None, op=MPI.LAND)
         overlap_kept = comm.allreduce(local if kept else 0.0, op=MPI.MAX) if kept else None
         index = self.index
