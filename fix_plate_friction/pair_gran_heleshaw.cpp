@@ -5,7 +5,7 @@
    stress (eq. 1, 5-6), which it needs on every step. With pair_style gran the
    only source is the per-atom virial: the pair style clears six columns of every
    owned and ghost atom and calls Pair::ev_tally_xyz on every contact, about 0.10
-   of a plain LIGGGHTS step at full scale (bench/bench_plate_friction.py), most of
+   of a plain LIGGGHTS step (40 000 grains, bench/bench_plate_friction.py), most of
    the fix's cost. This pair style is pair_style gran (PairGranProxy: the same
    settings, contact models, neighbour list, restart data) whose force loop, for
    the project's contact, also adds (1/2) r_ij,a F_ij,a (a = x, y) of each contact
@@ -26,8 +26,13 @@
    and on each force computation that LIGGGHTS asks for the contact forces
    (computeflag), no compute pair/gran/local collects contacts, and no fix stores
    contact forces. A model with a contact history is an error (settings()).
-   Otherwise LIGGGHTS's own loop (PairGranProxy::compute_force) runs, with nothing tallied here; fix plate_friction then falls back to the
-   per-atom virial (at init) or stops with a message (a step without the tally).
+   Otherwise LIGGGHTS's own loop (PairGranProxy::compute_force) runs, with
+   nothing tallied here; fix plate_friction then falls back to the per-atom
+   virial (at init) or stops with a message (a step without the tally).
+   The own loop also keeps the deepest overlap of the step as a fraction of the
+   smaller diameter, computed as the run's snapshot check computes it from the
+   positions (hypot, libm's: the same bits), so that the check needs no search
+   over all grains on rank 0 (coupling/run/observe.py).
 
    The forces are those of PairGranBase::compute_force with normal model
    hooke/stiffness (normal_model_hooke_stiffness.h) and surface model default
