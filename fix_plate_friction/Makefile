@@ -32,7 +32,7 @@ LDLIBS_LAMMPS = $(if $(LAMMPS_LIB),-L$(LAMMPS_LIB)) -llammps
 LAW = plate_friction_law.h
 
 SRC = fix_plate_friction.cpp pair_gran_heleshaw.cpp heleshaw_plugin.cpp
-HDR = fix_plate_friction.h pair_gran_heleshaw.h liggghts_granular_compat.h screen_filter.h $(LAW)
+HDR = fix_plate_friction.h pair_gran_heleshaw.h gran_contact_params.h liggghts_granular_compat.h screen_filter.h $(LAW)
 OUT = build/libheleshaw_fixes.so
 
 SRC_LAMMPS = lammps/fix_plate_friction.cpp lammps/heleshaw_lammps_plugin.cpp

@@ -105,6 +105,7 @@
 #include "pair_gran.h"
 #include "fix_property_global.h"
 #include "pair_gran_heleshaw.h"
+#include "gran_contact_params.h"
 
 using namespace LAMMPS_NS;
 using namespace FixConst;
@@ -422,20 +423,12 @@ void FixPlateFriction::read_pair_property(const char *name, double *table)
 {
   const int n = ntypes_;
   for (int k = 0; k < (n + 1) * (n + 1); k++) table[k] = 0.0;
-  Fix *fix = modify->find_fix_property(name, "property/global", "peratomtypepair", 0, 0, style, false);
-  if (!fix) {
+  if (!heleshaw::read_type_pair_table(modify, name, n, table, style)) {
     char msg[256];
     snprintf(msg, sizeof(msg), "needs the contact parameter '%s' (fix property/global %s "
              "peratomtypepair) of model hooke/stiffness for 'stress own'", name, name);
     error->fix_error(FLERR, this, msg);
   }
-  FixPropertyGlobal *prop = static_cast<FixPropertyGlobal *>(fix);
-  // types the matrix does not cover cannot be in contact: the pair style stops first
-  const int rows = prop->size_array_rows < n ? prop->size_array_rows : n;
-  const int cols = prop->size_array_cols < n ? prop->size_array_cols : n;
-  for (int i = 1; i <= rows; i++)
-    for (int j = 1; j <= cols; j++)
-      table[i * (n + 1) + j] = prop->compute_array(i - 1, j - 1);
 }
 
 void FixPlateFriction::init_list(int /*id*/, NeighList *ptr)
@@ -594,7 +587,6 @@ void FixPlateFriction::compute_own_virial()
     const double vyi = v[3 * i + 1];
     const double vzi = v[3 * i + 2];
     const double radi = radius[i];
-    const double mi0 = rmass[i];
     const int itype = type[i];
     const int *jlist = firstneigh[i];
     const int jnum = numneigh[i];
@@ -618,17 +610,7 @@ void FixPlateFriction::compute_own_virial()
       const double eny = dely * rinv;
       const double enz = delz * rinv;
 
-      double mi = mi0;
-      double mj = rmass[j];
-      if (mass_rigid) {
-        if (mass_rigid[i] > 0.0) mi = mass_rigid[i];
-        if (mass_rigid[j] > 0.0) mj = mass_rigid[j];
-      }
-      double meff = mi * mj / (mi + mj);
-      if (freeze_bit) {
-        if (mask[i] & freeze_bit) meff = mj;
-        if (mask[j] & freeze_bit) meff = mi;
-      }
+      const double meff = heleshaw::contact_meff(i, j, rmass, mass_rigid, mask, freeze_bit);
 
       // surface model default
       const double vr1 = vxi - v[3 * j];

@@ -58,7 +58,7 @@
 #include "modify.h"
 #include "neigh_list.h"
 #include "update.h"
-#include "fix_property_global.h"
+#include "gran_contact_params.h"
 
 using namespace LAMMPS_NS;
 
@@ -142,18 +142,9 @@ void PairGranHeleshaw::init_style()
   const char *names[3] = {"kn", "gamman", "gammat"};
   double *gammat = new double[(n + 1) * (n + 1)];
   double *tables[3] = {kn_, gamman_, gammat};
-  for (int t = 0; t < 3; t++) {
-    for (int k = 0; k < (n + 1) * (n + 1); k++) tables[t][k] = 0.0;
-    Fix *fix = modify->find_fix_property(names[t], "property/global", "peratomtypepair", 0, 0,
-                                         "pair gran/heleshaw", false);
-    if (!fix) continue;       // LIGGGHTS's own init has already stopped on a missing kn, gamman
-    FixPropertyGlobal *prop = static_cast<FixPropertyGlobal *>(fix);
-    const int rows = prop->size_array_rows < n ? prop->size_array_rows : n;
-    const int cols = prop->size_array_cols < n ? prop->size_array_cols : n;
-    for (int i = 1; i <= rows; i++)
-      for (int j = 1; j <= cols; j++)
-        tables[t][i * (n + 1) + j] = prop->compute_array(i - 1, j - 1);
-  }
+  // (LIGGGHTS's own init has already stopped on a missing kn or gamman; no gammat: 0)
+  for (int t = 0; t < 3; t++)
+    heleshaw::read_type_pair_table(modify, names[t], n, tables[t], "pair gran/heleshaw");
   int frictionless = 1;
   for (int k = 0; k < (n + 1) * (n + 1); k++)
     if (gammat[k] != 0.0) frictionless = 0;
@@ -248,15 +239,7 @@ void PairGranHeleshaw::compute_own(int eflag, int vflag)
       const double eny = dely * rinv;
       const double enz = delz * rinv;
 
-      double mi = rmass[i];
-      double mj = rmass[j];
-      if (mass_rigid) {
-        if (mass_rigid[i] > 0.0) mi = mass_rigid[i];
-        if (mass_rigid[j] > 0.0) mj = mass_rigid[j];
-      }
-      double meff = mi * mj / (mi + mj);
-      if (mask[i] & freeze_bit) meff = mj;
-      if (mask[j] & freeze_bit) meff = mi;
+      const double meff = heleshaw::contact_meff(i, j, rmass, mass_rigid, mask, freeze_bit);
 
       // surface model default
       const double *vj = v[j];
