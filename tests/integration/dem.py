@@ -69,3 +69,46 @@ def by_id(lmp: DemEngine, array: np.ndarray) -> np.ndarray:
     """Local per-atom array sorted by atom ID (a copy)."""
     order = np.argsort(lmp.id)
     return np.array(array[order])
+
+
+def lattice_with_anchors(nside: int = 16, seed: int = 4321):
+    """A jittered lattice (``jittered_lattice``) whose 4 grains nearest the centre are frozen
+    (type 2): x, y, r [m] and the types."""
+    x, y, r = jittered_lattice(nside, seed)
+    types = np.ones(x.size, int)
+    types[np.argsort(x * x + y * y)[:4]] = 2
+    return x, y, r, types
+
+
+def run_two_ranks(script: Path, out: Path) -> dict:
+    """``mpirun -np 2 python SCRIPT OUT`` (a test module that doubles as its MPI script and
+    saves its results to OUT.npz); the results, or an assertion naming the run's output."""
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    cmd = ["mpirun", "-np", "2", sys.executable, str(script), str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, errors="replace", env=env,
+                          timeout=600, cwd=REPO)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    return dict(np.load(out))
+
+
+def run_on_two_grains(tmp_path: Path, lines: str):
+    """``heleshaw liggghts`` in a child process on a script that reads two grains of
+    ``lattice_with_anchors`` with the layer script and then runs ``lines``: for errors that
+    end the process. The CompletedProcess (stdout, stderr, returncode)."""
+    import subprocess
+    import sys
+    x, y, r, _ = lattice_with_anchors()
+    with open_scene(tmp_path, x[:2], y[:2], r[:2]):     # writes scene.data
+        pass
+    script = tmp_path / "two_grains.in"
+    script.write_text(f"""
+variable data_file string {tmp_path / 'scene.data'}
+include {LAYER_SCRIPT}
+{lines}
+""")
+    return subprocess.run([sys.executable, "-m", "coupling.cli", "liggghts", str(script)],
+                          capture_output=True, text=True, errors="replace", cwd=tmp_path, timeout=120)

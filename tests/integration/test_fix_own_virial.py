@@ -18,7 +18,6 @@ module doubles as the MPI script (see the bottom).
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import tempfile
@@ -28,7 +27,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from dem import REPO, jittered_lattice, open_scene  # noqa: E402
+from dem import lattice_with_anchors, open_scene, run_on_two_grains, run_two_ranks  # noqa: E402
 
 #: (name, newton pair, tangential damping, every)
 VARIANTS = [
@@ -42,20 +41,12 @@ CHUNKS = (2000, 500, 500)       # steps; P_par compared after each
 RTOL = 1e-10
 
 
-def _packing():
-    """256 grains on a jittered lattice, 4 frozen (type 2) grains in the middle."""
-    x, y, r = jittered_lattice(16, 4321)
-    types = np.ones(x.size, int)
-    types[np.argsort(x * x + y * y)[:4]] = 2
-    return x, y, r, types
-
-
 def run_path(tmp: Path, path: str, newton: str, tangential: bool, every: int, comm=None):
     """Jam the packing under a central pull with fix plate_friction taking its stress
     from ``path``: "default" (no keyword stress: the fix's own compute stress/atom),
     "own" (``stress own``) or "compute" (``stress ID`` of a user's compute); P_par by
     atom ID after each chunk (rank 0)."""
-    x, y, r, types = _packing()
+    x, y, r, types = lattice_with_anchors()  # 256 grains, 4 frozen in the middle
     fric = f"fix fric mobile plate_friction gamma 0.25 lambda 1.0 gap 0.001 every {every}"
     lines = [f"newton {newton} off"]
     if tangential:
@@ -129,37 +120,19 @@ def test_own_virial_equals_compute_stress_atom_one_rank(tmp_path):
 
 @pytest.mark.mpi
 def test_own_virial_equals_compute_stress_atom_two_ranks(tmp_path):
-    out = tmp_path / "two.npz"
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    cmd = ["mpirun", "-np", "2", sys.executable, str(Path(__file__).resolve()), str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, errors="replace", env=env,
-                          timeout=600, cwd=REPO)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    res = dict(np.load(out))
-    check(res)
+    check(run_two_ranks(Path(__file__).resolve(), tmp_path / "two.npz"))
 
 
 def _other_model(tmp_path: Path, fric_line: str) -> subprocess.CompletedProcess:
     """One step of two grains with pair_style gran model hertz tangential history and
     ``fric_line`` (if not empty) replacing the layer script's fix fric."""
-    x, y, r, _ = _packing()
-    script = tmp_path / "other.in"
-    with open_scene(tmp_path, x[:2], y[:2], r[:2]):     # writes scene.data
-        pass
-    script.write_text(f"""
-variable data_file string {tmp_path / 'scene.data'}
-include {REPO / 'liggghts_inputs' / 'hele_shaw_layer.in'}
-fix m_Y all property/global youngsModulus peratomtype 1e7 1e7
+    return run_on_two_grains(tmp_path, f"""fix m_Y all property/global youngsModulus peratomtype 1e7 1e7
 fix m_nu all property/global poissonsRatio peratomtype 0.3 0.3
 fix m_e all property/global coefficientRestitution peratomtypepair 2 0.5 0.5 0.5 0.5
 pair_style gran model hertz tangential history
 pair_coeff * *
 {fric_line}
-run 1
-""")
-    return subprocess.run([sys.executable, "-m", "coupling.cli", "liggghts", str(script)],
-                          capture_output=True, text=True, errors="replace", cwd=tmp_path, timeout=120)
+run 1""")
 
 
 def test_own_virial_refuses_another_contact_model(tmp_path):

@@ -20,8 +20,6 @@ module doubles as the MPI script (see the bottom).
 
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -30,7 +28,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from dem import REPO, jittered_lattice, open_scene  # noqa: E402
+from dem import lattice_with_anchors, open_scene, run_on_two_grains, run_two_ranks  # noqa: E402
 
 #: (name, newton pair, tangential damping, every, whether gran/heleshaw's own loop runs)
 VARIANTS = [
@@ -43,19 +41,11 @@ CHUNKS = (1500, 400, 400)       # steps; compared after each
 STYLES = ("gran", "gran/heleshaw")
 
 
-def _packing():
-    """256 grains on a jittered lattice, 4 frozen (type 2) grains in the middle."""
-    x, y, r = jittered_lattice(16, 4321)
-    types = np.ones(x.size, int)
-    types[np.argsort(x * x + y * y)[:4]] = 2
-    return x, y, r, types
-
-
 def run_style(tmp: Path, style: str, newton: str, tangential: bool, every: int, comm=None,
               integrator: str = "nve/sphere"):
     """Jam the packing with ``pair_style STYLE``; per chunk, by atom ID (rank 0): x, y, vx,
     vy, fx, fy, P_par, and the sliding count; and gran/heleshaw's pair_stress state."""
-    x, y, r, types = _packing()
+    x, y, r, types = lattice_with_anchors()  # 256 grains, 4 frozen in the middle
     lines = [f"newton {newton} off"]
     if tangential:
         lines += ["fix m_gt all property/global gammat peratomtypepair 2 2e4 2e4 2e4 2e4",
@@ -143,33 +133,15 @@ def test_gran_heleshaw_equals_gran_one_rank(tmp_path):
 
 @pytest.mark.mpi
 def test_gran_heleshaw_equals_gran_two_ranks(tmp_path):
-    out = tmp_path / "two.npz"
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    cmd = ["mpirun", "-np", "2", sys.executable, str(Path(__file__).resolve()), str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, errors="replace", env=env,
-                          timeout=600, cwd=REPO)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    check(dict(np.load(out)))
+    check(run_two_ranks(Path(__file__).resolve(), tmp_path / "two.npz"))
 
 
 def test_gran_heleshaw_refuses_a_contact_history(tmp_path):
     """LIGGGHTS's contact-history classes find their pair style by the name gran: with a
     history model gran/heleshaw stops with a message that says to use pair_style gran (a
     crash before the check)."""
-    x, y, r, _ = _packing()
-    with open_scene(tmp_path, x[:2], y[:2], r[:2]):     # writes scene.data
-        pass
-    script = tmp_path / "history.in"
-    script.write_text(f"""
-variable data_file string {tmp_path / 'scene.data'}
-include {REPO / 'liggghts_inputs' / 'hele_shaw_layer.in'}
-pair_style gran/heleshaw model hooke/stiffness tangential history
-pair_coeff * *
-run 1
-""")
-    proc = subprocess.run([sys.executable, "-m", "coupling.cli", "liggghts", str(script)],
-                          capture_output=True, text=True, errors="replace", cwd=tmp_path, timeout=120)
+    proc = run_on_two_grains(tmp_path, "pair_style gran/heleshaw model hooke/stiffness tangential history\n"
+                                       "pair_coeff * *\nrun 1")
     out = proc.stdout + proc.stderr
     assert proc.returncode != 0 and "gran/heleshaw does not support: use pair_style gran" in out, out
 
