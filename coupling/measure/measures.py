@@ -20,6 +20,7 @@ Use :class:`Measurer` in a time loop (it caches the initial state's rasters);
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -102,22 +103,45 @@ class Measurer:
                                           margin_m=margin)
         except ValueError as exc:
             raise UserError(f"Measurer: {exc}") from None
-        self._x0, self._y0 = x0, y0
+        self._x0, self._y0, self._r0 = x0, y0, r0
         self._id0 = self._ids(initial, x0.size)
-        g = self.fraction_grid
-        rr = g.radius()
-        self.support = (rr >= self.r_in_m) & (rr <= self.r_out_m)
-        self.coverage0 = disc_coverage(g, x0, y0, r0)
-        self.rho_p0 = smoothed_fraction(g, self.coverage0, self.support, p.porosity_smoothing_m)
-        self.rho_c0 = smoothed_fraction(g, self.coverage0, self.support, p.compaction_smoothing_m)
+        # The solid-fraction reference (support, initial coverage and its two smoothings) is
+        # formed at its first use: only measure_fraction needs it, which a run calls on its
+        # writer thread, so the run's own thread does not pay it at the first snapshot (at
+        # full scale 0.8 of the 1.1 s this constructor took there, issue 11).
+        self._fraction_lock = threading.Lock()
+        self._fraction_ref: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         # The initial empty region by the same rule: its area (hole plus the ragged pockets
         # the crown cut leaves at the inlet) is what A_i subtracts, so A_i(t=0) = 0.
         eg = self.empty_grid
         er = eg.radius()
         self.annulus_e = (er >= self.r_in_m) & (er <= self.r_out_m)
         self._half_px = 0          # the empty region's window (regions.empty_region_grown)
-        empty0, _ = self._empty_region(x0, y0, r0)
-        self.A_i0_m2 = float(np.count_nonzero(empty0 & self.annulus_e)) * eg.cell_area_m2
+        empty0, _, box = self._empty_region(x0, y0, r0)
+        self.A_i0_m2 = float(np.count_nonzero(empty0[box] & self.annulus_e[box])) * eg.cell_area_m2
+
+    def _fraction_reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(support, coverage0, rho_p0, rho_c0) on the fraction raster, formed once (any thread)."""
+        with self._fraction_lock:
+            if self._fraction_ref is None:
+                p, g = self.params, self.fraction_grid
+                rr = g.radius()
+                support = (rr >= self.r_in_m) & (rr <= self.r_out_m)
+                coverage0 = disc_coverage(g, self._x0, self._y0, self._r0)
+                self._fraction_ref = (support, coverage0,
+                                      smoothed_fraction(g, coverage0, support, p.porosity_smoothing_m),
+                                      smoothed_fraction(g, coverage0, support, p.compaction_smoothing_m))
+            return self._fraction_ref
+
+    @property
+    def support(self) -> np.ndarray:
+        """Fraction-raster pixels whose centre lies in the annulus r_in <= r <= r_out."""
+        return self._fraction_reference()[0]
+
+    @property
+    def coverage0(self) -> np.ndarray:
+        """The initial state's disc coverage of the fraction raster."""
+        return self._fraction_reference()[1]
 
     @staticmethod
     def _ids(snap: Any, n: int) -> np.ndarray | None:
@@ -184,13 +208,15 @@ class Measurer:
                             f"initial state's ({self.r_in_m}, {self.r_out_m})")
         return check_grains(_get(snap, "x_m"), _get(snap, "y_m"), _get(snap, "r_m"), what="snapshot")
 
-    def _empty_region(self, x: np.ndarray, y: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, bool]:
+    def _empty_region(self, x: np.ndarray, y: np.ndarray, r: np.ndarray
+                      ) -> tuple[np.ndarray, bool, tuple[slice, slice]]:
         """regions.empty_region of these grains on the empty raster, on a window that starts as
-        large as the last snapshot's needed (cavities grow; the pixels are the same anyway)."""
+        large as the last snapshot's needed (cavities grow; the pixels are the same anyway),
+        and the box outside which it is empty (regions.empty_region_grown)."""
         eg, probe = self.empty_grid, self.params.empty_probe_radius_m
-        empty, breakthrough, self._half_px = regions.empty_region_grown(
+        empty, breakthrough, self._half_px, box = regions.empty_region_grown(
             eg, lambda window: disc_blocked(eg, x, y, r, probe, window=window), probe, self._half_px)
-        return empty, breakthrough
+        return empty, breakthrough, box
 
     def _empty_part(self, snap: Any) -> tuple[dict[str, Any], np.ndarray, CellGrid]:
         p = self.params
@@ -201,9 +227,10 @@ class Measurer:
 
         # Empty region (A_i, r_i, r_min, r_max, breakthrough).
         eg = self.empty_grid
-        empty, breakthrough = self._empty_region(x, y, r)
-        A_i = float(np.count_nonzero(empty & self.annulus_e)) * eg.cell_area_m2 - self.A_i0_m2
-        r_min, r_max = regions.boundary_radii(eg, empty)
+        empty, breakthrough, box = self._empty_region(x, y, r)
+        # on the box of the empty pixels: the whole raster's counts (issue 11)
+        A_i = float(np.count_nonzero(empty[box] & self.annulus_e[box])) * eg.cell_area_m2 - self.A_i0_m2
+        r_min, r_max = regions.boundary_radii(eg, empty, box)
         if breakthrough:
             r_max = r_out
 
@@ -230,9 +257,10 @@ class Measurer:
         # Solid-fraction measures (A_c, r_c, r_d, k).
         x, y, r = self._checked_grains(snap)
         g = self.fraction_grid
+        support, coverage0, rho_p0, rho_c0 = self._fraction_reference()
         cov = disc_coverage(g, x, y, r)
-        out = fraction_measures_on(g, cov, self.coverage0, self.params, support=self.support,
-                                   rho_p0=self.rho_p0, rho_c0=self.rho_c0)
+        out = fraction_measures_on(g, cov, coverage0, self.params, support=support,
+                                   rho_p0=rho_p0, rho_c0=rho_c0)
         return g, cov, out
 
     @staticmethod

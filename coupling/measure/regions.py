@@ -82,13 +82,13 @@ def empty_region(grid: CellGrid, blocked: np.ndarray, probe_radius_m: float) -> 
     touches the rim.
     """
     # the whole raster at once: empty_region_grown's first window already covers it
-    empty, breakthrough, _ = empty_region_grown(grid, lambda window: blocked, probe_radius_m, grid.n)
+    empty, breakthrough, _, _ = empty_region_grown(grid, lambda window: blocked, probe_radius_m, grid.n)
     return empty, breakthrough
 
 
 def empty_region_grown(grid: CellGrid, blocked_in: Callable[[tuple[int, int, int, int] | None], np.ndarray],
                        probe_radius_m: float, half_px: int
-                       ) -> tuple[np.ndarray, bool, int]:
+                       ) -> tuple[np.ndarray, bool, int, tuple[slice, slice]]:
     """``empty_region(grid, blocked_in(None), probe_radius_m)``, the same pixels, found on a
     square window about the axis that grows until the probe centres reachable from the inlet
     do not touch its border: a snapshot then costs what its cavity covers, not the whole
@@ -98,7 +98,9 @@ def empty_region_grown(grid: CellGrid, blocked_in: Callable[[tuple[int, int, int
     ``blocked_in(window)``: raster.disc_blocked on the window (j0, j1, i0, i1), or on the
     whole raster for None. ``half_px``: the window's first half width [pixels] (at least
     the inlet's). Returns (empty, breakthrough, the half width that sufficed: the next
-    snapshot's start). Why it is exact: the component of the free pixels that holds the inlet
+    snapshot's start, a box (row and column slices) outside which ``empty`` is False: the
+    last window grown by the probe's footprint and two pixels, for measures on it that
+    need not scan the whole raster). Why it is exact: the component of the free pixels that holds the inlet
     can leave the window only through a free pixel on its border that belongs to it, and a
     window that meets the raster's edge has no border there.
     """
@@ -119,20 +121,41 @@ def empty_region_grown(grid: CellGrid, blocked_in: Callable[[tuple[int, int, int
             break
         half *= 2
     breakthrough = bool((reach & (r > r_lim - h)).any())
-    full = np.zeros((n, n), dtype=bool)
-    full[j0:j1, i0:i1] = reach
-    empty = dilate(full, disk_footprint(probe_radius_m / h))
-    empty |= R < grid.r_in_m
-    return empty, breakthrough, half
+    # The probe's footprint about the reachable centres, dilated on the window grown by the
+    # footprint's half-width and 2 pixels (a dilation reaches no farther: the pixels of the
+    # whole raster's dilation), and the hole (inside the first window already); the whole
+    # raster was scanned and dilated here before (issue 11).
+    disk = disk_footprint(probe_radius_m / h)
+    g = disk.shape[0] // 2 + 2
+    box = (slice(max(0, j0 - g), min(n, j1 + g)), slice(max(0, i0 - g), min(n, i1 + g)))
+    sub = np.zeros((box[0].stop - box[0].start, box[1].stop - box[1].start), dtype=bool)
+    sub[j0 - box[0].start:j1 - box[0].start, i0 - box[1].start:i1 - box[1].start] = reach
+    if sub.any():
+        sub = ndimage.binary_dilation(sub, structure=disk)
+    sub |= R[box] < grid.r_in_m
+    empty = np.zeros((n, n), dtype=bool)
+    empty[box] = sub
+    return empty, breakthrough, half, box
 
 
-def boundary_radii(grid: CellGrid, region: np.ndarray) -> tuple[float, float]:
+def boundary_radii(grid: CellGrid, region: np.ndarray, box: tuple[slice, slice] | None = None
+                   ) -> tuple[float, float]:
     """(r_min, r_max) of the outer boundary of ``region`` (holes filled), clipped to the rim.
 
     r_max: largest centre radius inside; r_min: smallest centre radius of the pixels just
     outside (4-neighbours), i.e. the radius of the largest centred disc inside the region.
+    ``box``: row and column slices outside which ``region`` is False and at least two pixels
+    from its True pixels (or at the raster's edge), e.g. empty_region_grown's: the same
+    values, computed on the box alone (default: the region's bounding box grown by two).
     """
-    r = grid.radius()
+    if box is None:
+        box = _box(region, 2)
+        if box is None:
+            return float("nan"), float("nan")
+    # the hole filling and the one-pixel dilation below reach at most one pixel beyond the
+    # region's bounding box: on a box two pixels larger they give the whole raster's pixels
+    region = region[box]
+    r = grid.radius()[box]
     filled = fill_holes(region)
     inside = filled & (r <= grid.r_out_m)
     if not inside.any():

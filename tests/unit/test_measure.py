@@ -277,8 +277,18 @@ def test_grown_window_gives_the_whole_rasters_empty_region(raw, shape, start_hal
         calls.append(window)
         return disc_blocked(eg, q.x_m, q.y_m, q.r_m, probe, window=window)
 
-    got, got_bt, half = regions.empty_region_grown(eg, blocked_in, probe, start_half_px)
+    got, got_bt, half, box = regions.empty_region_grown(eg, blocked_in, probe, start_half_px)
     assert got_bt == want_bt and np.array_equal(got, want)
+    # the box holds every empty pixel, two pixels from its edge where it is not the raster's;
+    # boundary_radii on it gives the whole raster's values
+    outside = want.copy()
+    outside[box] = False
+    assert not outside.any()
+    for sl, nn in zip(box, eg.shape):
+        lines = np.flatnonzero(want.any(axis=1) if sl is box[0] else want.any(axis=0))
+        assert sl.start == 0 or lines[0] - sl.start >= 2
+        assert sl.stop == nn or sl.stop - 1 - lines[-1] >= 2
+    assert regions.boundary_radii(eg, want, box) == regions.boundary_radii(eg, want) == _whole_raster_radii(eg, want)
     assert want_bt == (shape == "channel")
     for w in calls:
         if w is not None:
@@ -289,3 +299,16 @@ def test_grown_window_gives_the_whole_rasters_empty_region(raw, shape, start_hal
         assert calls[-1] is not None and half < eg.n // 2
     if shape == "channel":
         assert calls[-1] is None or (calls[-1][1] - calls[-1][0]) >= 2 * R_OUT / eg.h_m
+
+
+def _whole_raster_radii(grid, region):
+    """regions.boundary_radii's definition on the whole raster (ndimage, no boxes)."""
+    from scipy import ndimage
+    four = ndimage.generate_binary_structure(2, 1)
+    r = grid.radius()
+    filled = ndimage.binary_fill_holes(region, structure=four)
+    inside = filled & (r <= grid.r_out_m)
+    r_max = min(float(r[inside].max()), grid.r_out_m)
+    edge = ndimage.binary_dilation(filled, structure=four) & ~filled
+    r_min = float(r[edge].min()) if edge.any() else grid.r_out_m
+    return max(r_min, 0.0), r_max
