@@ -46,12 +46,17 @@ def write_data(path: str | os.PathLike, x_m, y_m, radius_m, density, *,
              f"{float(xlo)!r} {float(xhi)!r} xlo xhi", f"{float(ylo)!r} {float(yhi)!r} ylo yhi",
              f"{-float(z_half_m)!r} {float(z_half_m)!r} zlo zhi", "", "Atoms", ""]
     idx = np.arange(1, n + 1) if ids is None else np.asarray(ids, np.int64)
-    body = "\n".join(f"{int(idx[i])} {int(t[i])} {float(2 * r[i])!r} {float(rho[i])!r} {float(x[i])!r} {float(y[i])!r} 0.0"
-                     for i in range(n))
+    # Python ints and floats first (tolist: the same values), then one f-string per line: the
+    # same text as formatting numpy scalars one by one, faster (157 425 grains with their
+    # velocities, a checkpoint's restart file: 1.1 s -> 0.8 s, the rest is repr itself)
+    ids_l, t_l = idx.tolist(), t.tolist()
+    body = "\n".join(f"{i} {ti} {d!r} {rh!r} {xx!r} {yy!r} 0.0"
+                     for i, ti, d, rh, xx, yy in zip(ids_l, t_l, (2.0 * r).tolist(), rho.tolist(),
+                                                     x.tolist(), y.tolist()))
     if velocities is not None:
         vx, vy = (np.asarray(a, float) for a in velocities)
         body += "\n\nVelocities\n\n" + "\n".join(
-            f"{int(idx[i])} {float(vx[i])!r} {float(vy[i])!r} 0.0 0.0 0.0 0.0" for i in range(n))
+            f"{i} {a!r} {b!r} 0.0 0.0 0.0 0.0" for i, a, b in zip(ids_l, vx.tolist(), vy.tolist()))
     p = Path(path)
     tmp = p.with_name(p.name + ".tmp")
     tmp.write_text("\n".join(lines) + "\n" + body + "\n")

@@ -544,7 +544,8 @@ class InjectionRun:
                         break
                     stop = self.comm.allreduce(1 if self._stop else 0) > 0
                     if stop or (snapshot and self._checkpoint_due(t_s)):
-                        self.checkpoint(step, k, pressure, fields, info)
+                        # the periodic ones saved in the background; a stop's before the run ends
+                        self.checkpoint(step, k, pressure, fields, info, wait=stop)
                         if stop:
                             raise KeyboardInterrupt(f"stopped by {self._stop or 'a signal on another rank'}")
                 resumed = False
@@ -596,9 +597,11 @@ class InjectionRun:
         every = self.case.output.checkpoint_every_s
         return every > 0 and t_s - self._last_checkpoint_s >= every - 0.5 * self.case.numerics.dt_s
 
-    def checkpoint(self, step: int, k: int, pressure, fields, info: dict) -> None:
+    def checkpoint(self, step: int, k: int, pressure, fields, info: dict, *, wait: bool = True) -> None:
         """Write RUN_DIR/checkpoint.npz at this instant (after its snapshot) and continue from
-        it, as a resumed run would (coupling/run/checkpoint.py)."""
+        it, as a resumed run would (coupling/run/checkpoint.py). ``wait``: the file is on disk
+        when this returns; else it is saved by the observer's writer thread once the
+        snapshots before it are (RunObserver.after_writes), while the run goes on."""
         from coupling.run import checkpoint
         from coupling.run.observe import gather_grains
         to = time.perf_counter()
@@ -611,13 +614,26 @@ class InjectionRun:
                 "n_initial": self.n_initial, "info": info, "timers": self.timers.as_dict(),
                 "wall_elapsed_s": time.perf_counter() - self.t_wall0,
                 "gas": {k_: getattr(self.gas, k_) for k_ in ("initial_m3", "in_m3", "out_m3", "stored_m3")},
-                "observer": obs.state() if obs is not None else None,
                 "packing_summary": self.packing_summary, "case_name": self.case.name,
                 "packing_folder": str(self.packing_folder) if self.packing_folder else None,
             }
-            checkpoint.save(self.run_dir, grains=grains, packing0=(self.x0, self.y0, self.r0), pressure=pressure,
-                            fields=fields, prev_fields=prev[0] if prev else None,
-                            prev_interval_s=prev[1] if prev else None, state=state)
+            # the arrays are the run's own (fresh each interval, not written to afterwards);
+            # the pressure copied all the same, as it goes to another thread
+            save_args = dict(grains=grains, packing0=(self.x0, self.y0, self.r0),
+                             pressure=None if pressure is None else np.array(pressure, copy=True),
+                             fields=fields, prev_fields=prev[0] if prev else None,
+                             prev_interval_s=prev[1] if prev else None)
+
+            def save(observer_state):
+                checkpoint.save(self.run_dir, state={**state, "observer": observer_state}, **save_args)
+
+            if obs is None:
+                save(None)
+            elif wait:
+                save(obs.state())
+            else:
+                # on the writer thread, after the snapshots in flight: the run goes on meanwhile
+                obs.after_writes(save)
         self._last_checkpoint_s = step * self.case.numerics.dt_s
         if self.solver is not None:
             self.solver.forget_history()       # as the fresh solver of a resumed run

@@ -11,7 +11,7 @@ import sys
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -167,15 +167,19 @@ class RunObserver:
                 keep.append(f)
         self._pending = keep
 
+    @staticmethod
+    def _merged(row: dict[str, Any], fraction: dict[str, Any]) -> dict[str, Any]:
+        """A row with its solid-fraction measures, in timeseries.csv's column order (a new dict)."""
+        measures = merge_values({k: row[k] for k in MEASURE_UNITS if k in row} | {"t_s": row["t_s"]}, fraction)
+        return measures | {k: v for k, v in row.items() if k not in measures}
+
     def _complete_rows(self, wait: bool) -> None:
         """Merge the solid-fraction measures into their rows and append the rows to
         timeseries.csv, in order (a row waits for the ones before it); with ``wait``, all."""
         while self._rows_waiting and (wait or self._rows_waiting[0][1].done()):
             i, fut = self._rows_waiting.pop(0)
-            row = self.rows[i]
-            measures = merge_values({k: row[k] for k in MEASURE_UNITS if k in row} | {"t_s": row["t_s"]},
-                                    fut.result())    # a failed measure raises here, in the run's thread
-            self.rows[i] = row = measures | {k: v for k, v in row.items() if k not in measures}
+            # a failed measure raises here, in the run's thread
+            self.rows[i] = row = self._merged(self.rows[i], fut.result())
             self.ts.append(row)
 
     def flush(self) -> None:
@@ -286,6 +290,26 @@ class RunObserver:
         disk when it returns."""
         self.flush()
         return {"index": self.index, "rows": self.rows, "columns": self.ts.columns if self.ts else None}
+
+    def after_writes(self, fn: Callable[[dict[str, Any]], Any]) -> None:
+        """Call ``fn(state)`` on the writer thread once every snapshot handed to it so far is
+        on disk and measured, ``state`` being what ``state()`` returns now after a flush (the
+        rows so far, copied, with their solid-fraction measures, which that thread has
+        computed by then: it runs its tasks in order). A checkpoint's file is saved this way
+        (coupling/run/injection.py), so that the run's thread does not wait for the last
+        snapshot's VTK and measures (at full scale 2.8 of the 3.8 s a checkpoint took there,
+        issue 11) and the file still appears only after the snapshots it counts. An error
+        of ``fn`` is raised in the run's thread at the next snapshot or at the end."""
+        rows, waiting = list(self.rows), list(self._rows_waiting)
+        index, columns = self.index, (self.ts.columns if self.ts else None)
+
+        def task() -> Any:
+            out = list(rows)
+            for i, fut in waiting:
+                out[i] = self._merged(out[i], fut.result())
+            return fn({"index": index, "rows": out, "columns": columns})
+
+        self._write_in_background(task)
 
     def restore(self, state: dict[str, Any]) -> None:
         """Continue after a checkpoint: the rows written until then (timeseries.csv rewritten
