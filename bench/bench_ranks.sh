@@ -9,6 +9,7 @@
 #   2 ranks with rank 0 solving alone (share_pressure_solve = false).
 # Each prints bench_scaling.py's RESULT line (loop_s: the coupled intervals; timers).
 #     ROUNDS=3 STEPS=2840 bash bench/bench_ranks.sh > ranks.log
+#     .venv/bin/python bench/ranks_summary.py ranks.log    # the table, the ratios and their bound
 cd "$(dirname "$0")/.." || exit 1
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
 STEPS=${STEPS:-2840}

@@ -4,17 +4,30 @@ time-series column and every summary value of two short runs of the tiny cell on
 one with the pressure solved beside LIGGGHTS and snapshots that cut the intervals, one with
 the filling stress and the synchronous solve.
 
-A physics change that is meant to change the numbers regenerates the reference, and says so
-in its commit: ``.venv/bin/python tests/integration/test_run_golden.py --write``.
+"To the last digit" holds on one machine and library stack: the last bits of a run depend on
+them (numpy's vector loops for the transcendental functions differ between CPUs with and
+without AVX-512, OpenBLAS picks its kernels by CPU, and the versions installed are not
+pinned), and a granular flow amplifies a last-bit difference as any other. The reference
+therefore holds one record per stack (``stack_key``: the CPU architecture and vector level,
+numpy's and scipy's versions): where this machine's stack has a record the run must match it
+to the last digit; where it has none, every column must lie within ``ROUND_OFF`` of every
+record's (a fresh install on another machine: measured 2e-5 at most, on the gas excess, and
+5e-9 at most on all but two columns, between the eleventh session's machine and the
+twelfth's), and the test says that it compared loosely. A physics change that is meant to
+change the numbers regenerates the reference (it then holds this stack's record only), and
+says so in its commit: ``.venv/bin/python tests/integration/test_run_golden.py --write``;
+``--add`` records this stack beside the others (a new machine, the same numbers to round-off).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import platform
 import shutil
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 import pytest
@@ -27,6 +40,9 @@ from coupling.run.case import load_case  # noqa: E402
 
 REFERENCE = HERE / "data" / "golden_tiny.json"
 TINY = HERE / "cases" / "tiny"
+#: without a record of this machine's stack: every value within this fraction of the largest
+#: magnitude of its column (or of itself, in the summary) of every record
+ROUND_OFF = 1e-4
 #: what differs from one run to the next on a shared machine (or from one machine to another:
 #: whether the overlapped solve has a spare core for its thread)
 WALL = {"wall_time_s", "wall_time_breakdown_s", "wall_s", "pressure_solve"}
@@ -58,6 +74,51 @@ def record(folder: Path, packing, name: str, work: Path) -> dict:
             "timeseries": {k: [float(x) for x in v] for k, v in ts.items() if k not in WALL and k != "_units"}}
 
 
+def stack_key() -> str:
+    """The machine and library stack whose last digits a record holds."""
+    import numpy as np
+    import scipy
+    features = np._core._multiarray_umath.__cpu_features__
+    level = "avx512" if features.get("AVX512F") else "avx2" if features.get("AVX2") else "baseline"
+    return f"{platform.machine()} {level}, numpy {np.__version__}, scipy {scipy.__version__}"
+
+
+def load_records() -> dict[str, dict]:
+    """{stack key: {variant: record}} of the reference file."""
+    data = json.loads(REFERENCE.read_text())
+    return data["stacks"]
+
+
+def _close(a, b, scale: float) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, (int, float)) or not isinstance(b, (int, float)):
+        return a == b
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return abs(a - b) <= ROUND_OFF * scale
+
+
+def _magnitude(values) -> float:
+    nums = [abs(v) for v in values if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)]
+    return max(nums, default=0.0)
+
+
+def assert_matches(got: dict, want: dict, exact: bool) -> None:
+    """``got`` equals the record ``want`` to the last digit, or (not ``exact``) within ROUND_OFF."""
+    for part in ("summary", "timeseries"):
+        assert got[part].keys() == want[part].keys(), part
+    for k, v in want["summary"].items():
+        ok = _same(got["summary"][k], v) if exact else _close(got["summary"][k], v, abs(v) if isinstance(v, float) else 0.0)
+        assert ok, ("summary", k, got["summary"][k], v)
+    for k, col in want["timeseries"].items():
+        if exact:
+            assert _same(got["timeseries"][k], col), ("timeseries", k)
+        else:
+            scale = _magnitude(col)
+            assert len(got["timeseries"][k]) == len(col), ("timeseries", k)
+            bad = [i for i, (x, y) in enumerate(zip(got["timeseries"][k], col)) if not _close(x, y, scale)]
+            assert not bad, ("timeseries", k, bad[:3])
+
+
 def _same(a, b) -> bool:
     if isinstance(a, float) and isinstance(b, float):
         return a == b or (math.isnan(a) and math.isnan(b))
@@ -83,39 +144,52 @@ def golden_packing(tmp_path_factory):
     return _packing(tmp_path_factory.mktemp("golden"))
 
 
-@pytest.mark.parametrize("name", sorted(VARIANTS))
-def test_run_matches_the_recorded_reference_to_the_last_digit(tmp_path, golden_packing, name):
+@pytest.fixture(scope="module")
+def recorded(golden_packing, tmp_path_factory):
+    """record() of a variant, run once per module (through the stored JSON round trip)."""
     folder, packing = golden_packing
-    got = json.loads(json.dumps(record(folder, packing, name, tmp_path)))   # the stored round trip
-    want = json.loads(REFERENCE.read_text())[name]
-    assert got["summary"].keys() == want["summary"].keys()
-    for k in want["summary"]:
-        assert _same(got["summary"][k], want["summary"][k]), (k, got["summary"][k], want["summary"][k])
-    assert got["timeseries"].keys() == want["timeseries"].keys()
-    for k in want["timeseries"]:
-        assert _same(got["timeseries"][k], want["timeseries"][k]), k
+    cache: dict[str, dict] = {}
+
+    def get(name: str) -> dict:
+        if name not in cache:
+            cache[name] = json.loads(json.dumps(record(folder, packing, name, tmp_path_factory.mktemp(name))))
+        return cache[name]
+    return get
 
 
-def test_overlapped_solve_in_turn_gives_the_threaded_numbers(tmp_path, golden_packing, monkeypatch):
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_run_matches_the_recorded_reference_to_the_last_digit(recorded, name):
+    got = recorded(name)
+    records = load_records()
+    key = stack_key()
+    if key in records:
+        assert_matches(got, records[key][name], exact=True)
+        return
+    for want in records.values():
+        assert_matches(got, want[name], exact=False)
+    warnings.warn(f"no reference recorded for this stack ({key}): compared within {ROUND_OFF:g} of "
+                  f"{len(records)} other stack(s); 'python {Path(__file__).name} --add' records it")
+
+
+def test_overlapped_solve_in_turn_gives_the_threaded_numbers(tmp_path, golden_packing, recorded, monkeypatch):
     """Without a spare core (``mpirun`` with as many ranks as cores) the overlapped stepper
-    solves the same P(t_k) in the run's own thread: the numbers of the threaded reference, to
-    the last digit; the summary says which way it solved."""
+    solves the same P(t_k) in the run's own thread: the numbers of the threaded run on this
+    machine, to the last digit; the summary says which way it solved."""
     import coupling.run.injection as injection
+    threaded = recorded("overlapped")
     monkeypatch.setattr(injection, "spare_core", lambda comm: False)
     folder, packing = golden_packing
     got = json.loads(json.dumps(record(folder, packing, "overlapped", tmp_path)))
-    want = json.loads(REFERENCE.read_text())["overlapped"]
-    for part in ("summary", "timeseries"):
-        assert got[part].keys() == want[part].keys()
-        for k in want[part]:
-            assert _same(got[part][k], want[part][k]), (part, k)
+    assert_matches(got, threaded, exact=True)
     summary = json.loads((tmp_path / "overlapped" / "summary.json").read_text())
     assert summary["pressure_solve"] == "overlapped, in turn (no spare core)"
 
 
-if __name__ == "__main__" and "--write" in sys.argv:
+if __name__ == "__main__" and ("--write" in sys.argv or "--add" in sys.argv):
     with tempfile.TemporaryDirectory() as tmp:
         folder, packing = _packing(Path(tmp))
-        REFERENCE.write_text(json.dumps({n: record(folder, packing, n, Path(tmp)) for n in sorted(VARIANTS)},
-                                        indent=1) + "\n")
-    print(f"wrote {REFERENCE}")
+        mine = {n: record(folder, packing, n, Path(tmp)) for n in sorted(VARIANTS)}
+    stacks = load_records() if "--add" in sys.argv else {}
+    stacks[stack_key()] = mine
+    REFERENCE.write_text(json.dumps({"stacks": stacks}, indent=1) + "\n")
+    print(f"wrote {REFERENCE}: {len(stacks)} stack(s), this one {stack_key()}")
