@@ -4,9 +4,9 @@
 #      (7 Jan 2022, the second engine) library + headers, Open MPI, a C++ compiler, make,
 #      Python venv support;
 #   2. a virtual environment .venv/ with the project and its Python dependencies
-#      (numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest), and the pressure solver's
-#      C extension coupling/pressure/_gs (built in place by the editable install; needs gcc
-#      and python3-dev);
+#      (numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest), and the C extensions
+#      coupling/pressure/_gs (the pressure solver's sweeps) and coupling/_overlaps (the
+#      disc/cell overlaps) (built in place by the editable install; need gcc and python3-dev);
 #   3. the fix plugins fix_plate_friction/build/libheleshaw_fixes.so (LIGGGHTS) and
 #      libheleshaw_lammps_fixes.so (LAMMPS) (the editable install builds them; step 3
 #      rebuilds them when their sources changed since).
@@ -55,9 +55,9 @@ if [ ! -x .venv/bin/python ]; then
   say "creating virtual environment .venv (with $($py --version 2>&1))"
   "$py" -m venv .venv
 fi
-if ! .venv/bin/python -c "import coupling, coupling.pressure._gs, numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest" >/dev/null 2>&1 \
+if ! .venv/bin/python -c "import coupling, coupling.pressure._gs, coupling._overlaps, numpy, scipy, pyamg, mpi4py, meshio, matplotlib, pytest" >/dev/null 2>&1 \
    || [ pyproject.toml -nt .venv/.installed ] || [ setup.py -nt .venv/.installed ] \
-   || [ coupling/pressure/_gs.c -nt .venv/.installed ]; then
+   || [ coupling/pressure/_gs.c -nt .venv/.installed ] || [ coupling/_overlaps.c -nt .venv/.installed ]; then
   say "installing the project and its Python dependencies into .venv"
   .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -e ".[test]"

@@ -1,5 +1,6 @@
-"""The build steps pyproject.toml cannot declare: compiling the fix plugin, and the pressure
-solver's C extension coupling.pressure._gs (its Gauss-Seidel sweeps, coupling/pressure/_gs.c).
+"""The build steps pyproject.toml cannot declare: compiling the fix plugin, and the C extensions
+coupling.pressure._gs (the pressure solver's Gauss-Seidel sweeps, coupling/pressure/_gs.c) and
+coupling._overlaps (the disc/cell overlap areas, coupling/_overlaps.c).
 
 The package data (pyproject.toml, ``[tool.setuptools.package-data]``) live in
 ``coupling/data/``: in a checkout its ``liggghts_inputs``, ``fix_plate_friction`` and
@@ -54,5 +55,8 @@ class PlatformDistribution(Distribution):
 
 # -O2 without -ffast-math: the sweeps' rounding is IEEE's, the same on every machine
 GS = Extension("coupling.pressure._gs", ["coupling/pressure/_gs.c"], extra_compile_args=["-O2", "-std=c99"])
+# the overlaps' operations must be numpy's one by one: no fused multiply-adds
+OVERLAPS = Extension("coupling._overlaps", ["coupling/_overlaps.c"],
+                     extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off"], libraries=["m"])
 
-setup(cmdclass={"build_py": BuildPyWithPlugin}, distclass=PlatformDistribution, ext_modules=[GS])
+setup(cmdclass={"build_py": BuildPyWithPlugin}, distclass=PlatformDistribution, ext_modules=[GS, OVERLAPS])

@@ -9,7 +9,9 @@ physics):
    cell it touches, vectorised over many discs. The area of a disc inside the quadrant
    ``{X <= x, Y <= y}`` has a closed form ``F(x, y)``; the overlap with a cell is the mixed
    second difference of ``F`` over the cell's four corners. Because the differences telescope,
-   the overlaps of a disc sum (to round-off) to its area inside the grid.
+   the overlaps of a disc sum (to round-off) to its area inside the grid. Each group of discs
+   is computed by the C extension coupling/_overlaps.c, which performs the numpy form's
+   operations below one by one (``USE_KERNEL = False`` runs that form).
 2. ``BoundaryGeometry``: how the two circles of the radial cell (inlet hole r_in, open rim
    r_out) are represented on the grid. Cells are active when their centre lies in
    r_in <= r <= r_out. A face between an active and an inactive cell is a *cut face*: the
@@ -24,11 +26,17 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from coupling.grid import CellGrid
+
+try:      # the C kernel of disc_cell_overlaps (coupling/_overlaps.c; setup.py builds it)
+    from coupling import _overlaps
+except ImportError:  # pragma: no cover - reported by _kernel()
+    _overlaps = None  # type: ignore[assignment]
 
 __all__ = ["disc_cell_overlaps", "disc_cell_areas", "domain_area_fraction", "BoundaryGeometry", "boundary_geometry",
            "StencilOverlaps", "interpolate_cell_field"]
@@ -129,9 +137,10 @@ def disc_cell_overlaps(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: Arra
     to the dummy index ``n * n``: a disc partly outside the grid contributes only its area
     inside the grid once the dummy slot is dropped.
     """
-    x = np.asarray(x_m, dtype=float)
-    y = np.asarray(y_m, dtype=float)
-    r = np.asarray(r_m, dtype=float)
+    x = np.ascontiguousarray(x_m, dtype=float).ravel()
+    y = np.ascontiguousarray(y_m, dtype=float).ravel()
+    r = np.ascontiguousarray(r_m, dtype=float).ravel()
+    kernel = _kernel()
     h = grid.h_m
     x0 = grid.x0_m
     n = grid.n
@@ -148,6 +157,15 @@ def disc_cell_overlaps(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: Arra
         for c0 in range(0, sel_all.size, chunk):
             sel = sel_all[c0:c0 + chunk]
             si, sj = i0[sel], j0[sel]
+            if kernel is not None:
+                # the same areas and cells as below, one pass per disc (coupling/_overlaps.c)
+                area = np.empty((sel.size, k, k))
+                cells = np.empty((sel.size, k, k), dtype=np.int64)
+                kernel.group(x, y, r, np.ascontiguousarray(sel, dtype=np.int64), np.ascontiguousarray(si),
+                             np.ascontiguousarray(sj), k, float(x0), float(h), int(n), area.reshape(-1),
+                             cells.reshape(-1))
+                out.append(StencilOverlaps(grains=sel, cells=cells, areas=area))
+                continue
             ex = (x0 - x[sel])[:, None] + (si[:, None] + offs) * h
             ey = (x0 - y[sel])[:, None] + (sj[:, None] + offs) * h
             area = _stencil_overlaps(ex, ey, r[sel])
@@ -160,6 +178,36 @@ def disc_cell_overlaps(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: Arra
                 cells = np.where(ok, cells, n * n)
             out.append(StencilOverlaps(grains=sel, cells=cells, areas=area))
     return out
+
+
+#: False: disc_cell_overlaps in numpy (the reference the C kernel is tested against)
+USE_KERNEL = True
+
+
+def _kernel() -> Any:
+    """The C kernel module, or None when USE_KERNEL is off; ResourceMissing (one line, naming
+    the command that builds it) when it is not built or, in a checkout, older than its source."""
+    global _kernel_checked
+    if not USE_KERNEL:
+        return None
+    if _kernel_checked:
+        return _overlaps
+    from pathlib import Path
+
+    from coupling.resources import ResourceMissing
+    build = "run 'pip install -e .' in the checkout (needs gcc and python3-dev)"
+    if _overlaps is None:
+        raise ResourceMissing(f"the disc/cell overlap kernel coupling._overlaps is not built: {build}")
+    src = Path(__file__).with_name("_overlaps.c")
+    lib = Path(_overlaps.__file__ or "")
+    # 2 s of slack: the build copies the library with its mtime cut to whole seconds
+    if src.is_file() and lib.is_file() and src.stat().st_mtime > lib.stat().st_mtime + 2.0:
+        raise ResourceMissing(f"the disc/cell overlap kernel {lib.name} is older than {src.name}: {build}")
+    _kernel_checked = True
+    return _overlaps
+
+
+_kernel_checked = False
 
 
 @functools.lru_cache(maxsize=8)

@@ -100,9 +100,9 @@ def empty_region_grown(grid: CellGrid, blocked_in: Callable[[tuple[int, int, int
     the inlet's). Returns (empty, breakthrough, the half width that sufficed: the next
     snapshot's start, a box (row and column slices) outside which ``empty`` is False: the
     last window grown by the probe's footprint and two pixels, for measures on it that
-    need not scan the whole raster). Why it is exact: the component of the free pixels that holds the inlet
-    can leave the window only through a free pixel on its border that belongs to it, and a
-    window that meets the raster's edge has no border there.
+    need not scan the whole raster). Why it is exact: the component of the free pixels that
+    holds the inlet can leave the window only through a free pixel on its border that
+    belongs to it, and a window that meets the raster's edge has no border there.
     """
     n, h = grid.n, grid.h_m
     R = grid.radius()
