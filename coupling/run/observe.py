@@ -297,8 +297,9 @@ class RunObserver:
         rows so far, copied, with their solid-fraction measures, which that thread has
         computed by then: it runs its tasks in order). A checkpoint's file is saved this way
         (coupling/run/injection.py), so that the run's thread does not wait for the last
-        snapshot's VTK and measures (at full scale 2.8 of the 3.8 s a checkpoint took there,
-        issue 11) and the file still appears only after the snapshots it counts. An error
+        snapshots' VTK and measures (issue 11: at full scale 0.1-0.2 s of the 1.0-1.3 s a
+        checkpoint took, more when the writer thread lags behind the run on a loaded
+        machine), and the file still appears only after the snapshots it counts. An error
         of ``fn`` is raised in the run's thread at the next snapshot or at the end."""
         rows, waiting = list(self.rows), list(self._rows_waiting)
         index, columns = self.index, (self.ts.columns if self.ts else None)
