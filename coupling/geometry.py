@@ -192,17 +192,8 @@ def _kernel() -> Any:
         return None
     if _kernel_checked:
         return _overlaps
-    from pathlib import Path
-
-    from coupling.resources import ResourceMissing
-    build = "run 'pip install -e .' in the checkout (needs gcc and python3-dev)"
-    if _overlaps is None:
-        raise ResourceMissing(f"the disc/cell overlap kernel coupling._overlaps is not built: {build}")
-    src = Path(__file__).with_name("_overlaps.c")
-    lib = Path(_overlaps.__file__ or "")
-    # 2 s of slack: the build copies the library with its mtime cut to whole seconds
-    if src.is_file() and lib.is_file() and src.stat().st_mtime > lib.stat().st_mtime + 2.0:
-        raise ResourceMissing(f"the disc/cell overlap kernel {lib.name} is older than {src.name}: {build}")
+    from coupling.resources import require_extension
+    require_extension(_overlaps, "coupling._overlaps", "the disc/cell overlap kernel")
     _kernel_checked = True
     return _overlaps
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from types import ModuleType
 
 from coupling.errors import UserError
 
@@ -117,6 +118,20 @@ def plugin_library(engine: str = "liggghts") -> Path:
             raise ResourceMissing(f"fix plugin {path} is older than its sources ({', '.join(newer)}): "
                                   f"rebuild it with '{build_command()}'")
     return path
+
+
+def require_extension(module: ModuleType | None, name: str, what: str) -> None:
+    """ResourceMissing (one line, naming the command that builds it) when the C extension
+    ``name`` (``module``, None when its import failed) is not built or, in a checkout, older
+    than the C source beside it; ``what`` says what it is ("the disc/cell overlap kernel")."""
+    build = "run 'pip install -e .' in the checkout (needs gcc and python3-dev)"
+    if module is None:
+        raise ResourceMissing(f"{what} {name} is not built: {build}")
+    lib = Path(module.__file__ or "")
+    src = lib.with_name(name.rpartition(".")[2] + ".c")
+    # 2 s of slack: the build copies the library with its mtime cut to whole seconds
+    if src.is_file() and lib.is_file() and src.stat().st_mtime > lib.stat().st_mtime + 2.0:
+        raise ResourceMissing(f"{what} {lib.name} is older than {src.name}: {build}")
 
 
 def cases_dir() -> Path:

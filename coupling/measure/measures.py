@@ -133,16 +133,6 @@ class Measurer:
                                       smoothed_fraction(g, coverage0, support, p.compaction_smoothing_m))
             return self._fraction_ref
 
-    @property
-    def support(self) -> np.ndarray:
-        """Fraction-raster pixels whose centre lies in the annulus r_in <= r <= r_out."""
-        return self._fraction_reference()[0]
-
-    @property
-    def coverage0(self) -> np.ndarray:
-        """The initial state's disc coverage of the fraction raster."""
-        return self._fraction_reference()[1]
-
     @staticmethod
     def _ids(snap: Any, n: int) -> np.ndarray | None:
         ids = _get(snap, "id")

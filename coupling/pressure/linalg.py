@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -33,7 +32,7 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     import scipy.sparse as sp
 
-from coupling.resources import ResourceMissing
+from coupling.resources import require_extension
 
 try:
     from coupling.pressure import _gs
@@ -72,14 +71,7 @@ def norm(a: NDArray[np.float64]) -> float:
 def _check_extension() -> None:
     """ResourceMissing (one line, naming the command that builds it) when the C extension is
     not built, or, in a checkout, older than its source."""
-    build = "run 'pip install -e .' in the checkout (needs gcc and python3-dev)"
-    if _gs is None:
-        raise ResourceMissing(f"the pressure solver's C extension coupling.pressure._gs is not built: {build}")
-    src = Path(__file__).with_name("_gs.c")
-    lib = Path(_gs.__file__ or "")
-    # 2 s of slack: the build copies the library with its mtime cut to whole seconds
-    if src.is_file() and lib.is_file() and src.stat().st_mtime > lib.stat().st_mtime + 2.0:
-        raise ResourceMissing(f"the pressure solver's C extension {lib.name} is older than {src.name}: {build}")
+    require_extension(_gs, "coupling.pressure._gs", "the pressure solver's C extension")
 
 
 class GaussSeidel:
