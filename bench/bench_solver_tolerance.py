@@ -99,7 +99,7 @@ def _parse_setting(text: str) -> dict:
         key, _, val = item.partition("=")
         if key not in fields:
             raise SystemExit(f"bench_solver_tolerance: unknown SolverParams field {key!r}")
-        out[key] = int(val) if fields[key] in ("int", int) else float(val)
+        out[key] = (int(val) if fields[key] in ("int", int) else val if fields[key] in ("str", str) else float(val))
     return out
 
 
