@@ -59,9 +59,9 @@ def child(engine: str, side: int, steps: int, repeats: int) -> None:
         for _ in range(repeats):
             for mode in ("plain", "fix"):
                 if mode == "fix":
-                    lmp.commands("unfix integ\nunfix e2d\n"
+                    lmp.commands("unfix integ\n"
                                  "fix fric mobile plate_friction gamma 0.25 lambda 1.0 gap 0.001\n"
-                                 "fix integ mobile nve/sphere\nfix e2d all enforce2d")
+                                 "fix integ mobile nve/sphere")
                 lmp.command("run 0")
                 set_drag()
                 comm.Barrier()

@@ -115,18 +115,23 @@ def main() -> None:
     x, y, r = build(args.side)
     tmp = Path(tempfile.mkdtemp())
     half = 0.5 * args.side * 1e-3 + 5e-3
-    # mode -> (every or None: no fix, keyword stress, pair style, integrator)
-    modes: dict[str, tuple[int | None, str, str, str]] = {"plain LIGGGHTS": (None, "", "gran", "nve/sphere")}
+    # mode -> (every or None: no fix, keyword stress, pair style, integrator, fix enforce2d):
+    # plain LIGGGHTS is a standard 2D script (with fix enforce2d, as LIGGGHTS's 2D examples
+    # have it); the project's DEM leaves it out, as its layer script has since the thirteenth
+    # session (every force in-plane: it zeroes what is already zero); the other modes keep it,
+    # so that their ratios compare with the earlier sessions' figures
+    modes: dict[str, tuple[int | None, str, str, str, bool]] = {
+        "plain LIGGGHTS": (None, "", "gran", "nve/sphere", True)}
     for k in args.every:
         for st in args.stress:
             modes[f"{st} every {k}"] = (k, f" stress {st}" if st == "own" else "",
-                                        "gran/heleshaw" if st == "pair" else "gran", "nve/sphere")
+                                        "gran/heleshaw" if st == "pair" else "gran", "nve/sphere", True)
         if "pair" in args.stress:
-            modes[f"project's DEM every {k}"] = (k, "", "gran/heleshaw", "nve")
+            modes[f"project's DEM every {k}"] = (k, "", "gran/heleshaw", "nve", False)
     if args.no_refresh:
-        modes["no refresh (friction loop)"] = (1000000, "", "gran", "nve/sphere")
+        modes["no refresh (friction loop)"] = (1000000, "", "gran", "nve/sphere", True)
     if "pair" in args.stress:
-        modes["gran/heleshaw, no fix"] = (None, "", "gran/heleshaw", "nve/sphere")
+        modes["gran/heleshaw, no fix"] = (None, "", "gran/heleshaw", "nve/sphere", True)
     times: dict[str, list[tuple[float, float]]] = {m: [] for m in modes}
     with open_scene(tmp, x, y, r, box=(-half, half, -half, half), kn_N_per_m=1000.0,
                     gamman_per_s=2e4, dt_s=5e-6, pair_style="gran") as lmp:
@@ -140,17 +145,23 @@ def main() -> None:
         lmp.command("atom_modify sort 0 0.0")
         state = save_state(lmp)
         pair_now = "gran"
+        e2d_now = False                                # the layer script has no fix enforce2d
         for _ in range(args.repeats):
-            for mode, (every, stress, pair, integrator) in modes.items():
+            for mode, (every, stress, pair, integrator, e2d) in modes.items():
                 if pair != pair_now:
                     lmp.commands(f"pair_style {pair} model hooke/stiffness tangential no_history\n"
                                  "pair_coeff * *")
                     pair_now = pair
-                lmp.commands("unfix integ\nunfix e2d")
+                lmp.command("unfix integ")
+                if e2d_now:
+                    lmp.command("unfix e2d")
                 if every is not None:
                     lmp.command(f"fix fric mobile plate_friction gamma {args.gamma} lambda 1.0 gap 0.001 "
                                 f"every {every}{stress}")
-                lmp.commands(f"fix integ mobile {integrator}\nfix e2d all enforce2d")
+                lmp.command(f"fix integ mobile {integrator}")
+                if e2d:
+                    lmp.command("fix e2d all enforce2d")
+                e2d_now = e2d
                 restore_state(lmp, state)              # every mode runs the same steps
                 lmp.command("run 0")                   # re-init with the new fix list, new lists
                 set_radial_pull(lmp, x, y)

@@ -85,7 +85,7 @@ def fill_commands(friction, gap_m: float, stage: str, start_step: int = 0, ramp_
         raise ValueError(f"fill_commands: unknown stage {stage!r}")
     common = (f"gamma {friction.gamma!r} lambda {friction.janssen_lambda!r} gap {gap_m!r} "
               f"every {friction.stress_every} volume {friction.stress_volume}")
-    out = ["unfix e2d", "unfix integ", "unfix fric"]
+    out = ["unfix integ", "unfix fric"]
     if stage == "stand":
         g = f"{friction.gravity_m_s2!r}"
         n, s0 = max(1, int(ramp_steps)), int(start_step)
@@ -98,4 +98,4 @@ def fill_commands(friction, gap_m: float, stage: str, start_step: int = 0, ramp_
         out += ["unfix fill_gravity",
                 f"fix fric mobile plate_friction {common} gravity {friction.gravity_m_s2!r}"]
     # the layer script's integrator (variable integrator: nve/sphere, or nve, injection.py)
-    return out + ["fix integ mobile ${integrator}", "fix e2d all enforce2d"]
+    return out + ["fix integ mobile ${integrator}"]

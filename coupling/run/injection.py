@@ -415,11 +415,18 @@ class InjectionRun:
 
     # --- the steps of one coupling interval -------------------------------------------------
     def check_finite(self, t_s: float) -> None:
+        """Every interval: positions and velocities finite, and every grain in the plane of the
+        cell (z = 0, v_z = 0): the layer script has no fix enforce2d (it would zero what every
+        in-plane force leaves zero), so a force with a z component would show here first."""
         x, v = self.lmp.x, self.lmp.v
         if not (np.all(np.isfinite(x[:, :2])) and np.all(np.isfinite(v[:, :2]))):
             nm = self.case.numerics
             raise NumericalError(f"grain positions or velocities became NaN/inf at t = {t_s:.6f} s "
                                  f"(time step {nm.dt_s:g} s too large for kn = {nm.kn_N_per_m:g} N/m?)")
+        if x.shape[0] and (np.any(x[:, 2] != 0.0) or np.any(v[:, 2] != 0.0)):
+            i = int(np.argmax(np.abs(x[:, 2]) + np.abs(v[:, 2])))
+            raise NumericalError(f"a grain left the plane of the cell at t = {t_s:.6f} s: z = {float(x[i, 2])!r} m, "
+                                 f"v_z = {float(v[i, 2])!r} m/s (a force with a z component in the input script?)")
 
     def deposit(self) -> GridFields:
         """Grains -> grid: the solid fraction and the solid velocity that carries the gas,

@@ -113,8 +113,6 @@ def test_janssen_screening_along_a_loaded_chain(tmp_path, every, volume, engine)
             fix fric mobile plate_friction gamma {GAMMA} lambda {lam} gap {GAP_M} gravity 0.0 every {every} volume {volume}
             unfix integ
             fix integ mobile nve/sphere
-            unfix e2d
-            fix e2d all enforce2d
         """)
         lmp.external_forces("drag")[:] = 0.0
         lmp.command("run 60000")                    # quasi-static ramp to F0 over 0.12 s
