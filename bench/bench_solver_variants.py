@@ -1,0 +1,225 @@
+"""Variants of the pressure solve's linear algebra, replayed on the Newton systems of a real
+full-scale run (issue 11, thirteenth session: the solve is what keeps 2 ranks from 1.7x 1 rank;
+docs/pressure.md, "What a full-scale interval's solve costs").
+
+    .venv/bin/python bench/bench_solver_tolerance.py capture RUNS/cap --duration-s 0.02
+    .venv/bin/python bench/bench_solver_variants.py RUNS/cap [--variants base gmres ...]
+
+Each variant replays the captured intervals in order with a fresh PressureSolver (the pressure
+chained from its own results, as the run does; serial) and prints the wall time per interval,
+the V-cycles per interval, the AMG set-ups, and the largest pressure difference over all
+intervals from a solve to 0.001 Pa (the paper cases' tolerance is 0.1 Pa). The variants are
+set up here by replacing pieces of coupling.pressure for the replay only; none of them is the
+product's:
+
+  base            the solver as shipped (BiCGStab, one V-cycle of smoothed aggregation per
+                  preconditioning, aggregates under strength theta = 0 kept, rebuilt when a
+                  solve takes 12 V-cycles)
+  gmres           right-preconditioned GMRES(30), one V-cycle per iteration (gmres_loop below),
+                  the same stopping rules and error share as BiCGStab
+  gmres-share0.5  the same, with 4x BiCGStab's share of tol_pa for the linear error estimate
+  theta0.1        aggregation under symmetric strength theta = 0.1 (aggregates kept)
+  fresh           an AMG set-up before every solve
+  fresh-theta0.1  both
+  drift8          rebuilt when a solve takes 8 V-cycles
+  galerkin        the coarse operators recomputed from the current matrix with the kept
+                  prolongators (scipy's products) before every solve
+  wcycle          a W-cycle (two coarse visits per level) instead of the V-cycle
+
+The variants run one after another (not interleaved: the machine's speed drifts; repeat the
+command to see the spread).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+VARIANTS = ("base", "gmres", "gmres-share0.5", "theta0.1", "fresh", "fresh-theta0.1", "drift8", "galerkin",
+            "wcycle")
+
+
+def gmres_loop(ops, b, rtol, maxiter, to_pa, error_tol_pa, first_tol_pa, restart=30):
+    """Right-preconditioned GMRES(restart) on the system of ``ops`` (coupling.pressure.linalg's
+    KrylovOps, serial), x0 = 0: classical Gram-Schmidt applied twice, Givens rotations, the
+    iterate formed at every iteration for cg_loop's Pa stopping rules (the step's contraction
+    the largest of the last two step ratios). Returns linalg.CGResult; iterations = V-cycles."""
+    from coupling.pressure.linalg import CGResult
+    x = np.zeros_like(b)
+    bnorm = math.sqrt(ops.dot(b, b))
+    if bnorm == 0.0:
+        return CGResult(x, 0, True, 0.0, True, 0.0)
+    m, n = restart, b.shape[0]
+    V, Z, H = np.empty((m + 1, n)), np.empty((m, n)), np.zeros((m + 1, m))
+    cs, sn = np.zeros(m), np.zeros(m)
+    total, rel, prev, prev_ratio = 0, 1.0, math.inf, 0.0
+    r, beta = b, bnorm
+    while True:
+        V[0] = r / beta
+        g = np.zeros(m + 1)
+        g[0] = beta
+        y_prev = np.zeros(0)
+        for k in range(m):
+            total += 1
+            Z[k] = ops.precondition(V[k])
+            w = ops.matvec(Z[k])
+            h = V[:k + 1] @ w
+            w -= h @ V[:k + 1]
+            h2 = V[:k + 1] @ w
+            w -= h2 @ V[:k + 1]
+            h += h2
+            hn = math.sqrt(ops.dot(w, w))
+            col = np.append(h, hn)
+            for i in range(k):
+                t = cs[i] * col[i] + sn[i] * col[i + 1]
+                col[i + 1] = -sn[i] * col[i] + cs[i] * col[i + 1]
+                col[i] = t
+            d = math.hypot(col[k], col[k + 1])
+            cs[k], sn[k] = (col[k] / d, col[k + 1] / d) if d > 0.0 else (1.0, 0.0)
+            col[k], col[k + 1] = d, 0.0
+            H[:k + 2, k] = col
+            g[k + 1] = -sn[k] * g[k]
+            g[k] = cs[k] * g[k]
+            rel = abs(g[k + 1]) / bnorm
+            y = np.zeros(k + 1)
+            for i in range(k, -1, -1):
+                y[i] = (g[i] - float(H[i, i + 1:k + 1] @ y[i + 1:])) / H[i, i]
+            dy = y.copy()
+            dy[:k] -= y_prev
+            dx = dy @ Z[:k + 1]
+            y_prev = y
+            inc = ops.amax(np.abs(dx * to_pa))
+            ratio = inc / prev if (total > 1 and prev > 0.0) else 0.5
+            q = min(max(ratio, prev_ratio), 0.9)
+            err = inc * q / (1.0 - q)
+            x += dx
+            if total == 1 and inc <= first_tol_pa:
+                return CGResult(x, total, True, rel, True, err)
+            if rel <= rtol or err <= error_tol_pa:
+                return CGResult(x, total, True, rel, False, err)
+            if total >= maxiter:
+                return CGResult(x, total, False, rel, False, math.inf)
+            prev, prev_ratio = inc, (ratio if total > 1 else 0.0)
+            if hn == 0.0:
+                return CGResult(x, total, True, rel, False, 0.0)
+            V[k + 1] = w / hn
+        r = b - ops.matvec(x)
+        beta = math.sqrt(ops.dot(r, r))
+        if beta == 0.0:
+            return CGResult(x, total, True, 0.0, False, 0.0)
+
+
+def wcycle(ml, lvl, x, b):
+    """One W-cycle of the hierarchy (linalg.vcycle with two visits of each coarse level)."""
+    level = ml.levels[lvl]
+    level.smoother.forward(level.A, x, b)
+    cb = level.R @ (b - level.A @ x)
+    if lvl == len(ml.levels) - 2:
+        cx = ml.coarse_solver(ml.levels[-1].A, cb)
+    else:
+        cx = np.zeros_like(cb)
+        for _ in range(2):
+            wcycle(ml, lvl + 1, cx, cb)
+    x += level.P @ cx
+    level.smoother.backward(level.A, x, b)
+
+
+def replay(case, grid, steps, variant: str, **settings):
+    """(wall s per interval, V-cycles per interval, set-ups, pressures) of one variant."""
+    import pyamg
+
+    import coupling.pressure.linalg as linalg
+    import coupling.pressure.solver as solver_mod
+    from coupling.pressure import PressureSolver
+
+    saved = (solver_mod.bicgstab, linalg._aggregate)
+    try:
+        if "theta0.1" in variant:
+            linalg._aggregate = lambda A: pyamg.aggregation.standard_aggregation(
+                pyamg.strength.symmetric_strength_of_connection(A, 0.1))[0].tocsr()
+        if variant.startswith("gmres"):
+            def krylov(A, b, ml, rtol, maxiter, to_pa, etol, ftol):
+                share = 4.0 if variant == "gmres-share0.5" else 1.0
+                return gmres_loop(linalg.serial_ops(A, ml), b, rtol, maxiter, to_pa, share * etol, ftol)
+            solver_mod.bicgstab = krylov
+        elif variant == "galerkin":
+            def krylov(A, b, ml, rtol, maxiter, to_pa, etol, ftol):
+                ml.levels[0].A = A
+                for k in range(len(ml.levels) - 1):
+                    lv = ml.levels[k]
+                    Ac = (lv.R @ lv.A @ lv.P).tocsr()
+                    Ac.sort_indices()
+                    ml.levels[k + 1].A = Ac
+                if hasattr(ml.coarse_solver, "P"):
+                    del ml.coarse_solver.P        # pyamg's pinv of the coarsest matrix
+                return saved[0](A, b, ml, rtol, maxiter, to_pa, etol, ftol)
+            solver_mod.bicgstab = krylov
+        elif variant == "wcycle":
+            def krylov(A, b, ml, rtol, maxiter, to_pa, etol, ftol):
+                def precondition(r):
+                    z = np.zeros_like(r)
+                    wcycle(ml, 0, z, r)
+                    return z
+                ops = linalg.serial_ops(A, ml)._replace(precondition=precondition)
+                return linalg.bicgstab_loop(ops, b, rtol, maxiter, to_pa, etol, ftol)
+            solver_mod.bicgstab = krylov
+        if variant.startswith("fresh"):
+            settings["amg_rebuild_diagonal_change"] = 1e-12
+        solver = PressureSolver(grid, case.gas_params(), dataclasses.replace(case.solver, **settings))
+        if variant == "drift8":
+            inner = solver._linear_solve
+
+            def linear_solve(*args, **kw):
+                out = inner(*args, **kw)
+                if out[1] >= 8:
+                    solver._rebuild_next = True
+                return out
+            solver._linear_solve = linear_solve
+        P = steps["p_in"][0]
+        out, cycles = [], 0
+        t0 = time.perf_counter()
+        for k in range(steps["dt"].size):
+            P = solver.step(P, steps["rho"][k], steps["ux"][k], steps["uy"][k], float(steps["dt"][k]),
+                            solid_fraction_old_2d=steps["rho_old"][k])
+            cycles += solver.stats.total_linear_iterations
+            out.append(P)
+        n = len(out)
+        return (time.perf_counter() - t0) / n, cycles / n, solver._builds, np.asarray(out)
+    finally:
+        solver_mod.bicgstab, linalg._aggregate = saved
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("dir", help="a folder made by bench_solver_tolerance.py capture")
+    ap.add_argument("--case", default=str(ROOT / "cases" / "paper_2p34kPa"))
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    args = ap.parse_args()
+    import coupling  # noqa: F401  (thread pins)
+    from coupling.grid import CellGrid
+    from coupling.run.case import load_case
+
+    case = load_case(args.case)
+    with np.load(Path(args.dir) / "steps.npz") as z:
+        steps = {k: z[k] for k in z.files}
+    grid = CellGrid(r_in_m=case.cell.r_in_m, r_out_m=case.cell.r_out_m, h_m=case.numerics.cell_size_m,
+                    margin_m=float(steps["margin_m"][0]))
+    ref = replay(case, grid, steps, "base", tol_pa=0.001)[3]
+    print(f"{steps['dt'].size} intervals of {args.dir}; error against a 0.001 Pa solve")
+    print(f"{'variant':16s} {'ms/interval':>11s} {'V-cycles':>9s} {'set-ups':>8s} {'error Pa':>9s}")
+    for v in args.variants:
+        wall, cycles, builds, P = replay(case, grid, steps, v)
+        print(f"{v:16s} {wall * 1e3:11.1f} {cycles:9.2f} {builds:8d} {float(np.max(np.abs(P - ref))):9.4f}")
+
+
+if __name__ == "__main__":
+    main()
