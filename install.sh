@@ -59,7 +59,8 @@ if ! .venv/bin/python -c "import coupling, coupling.pressure._gs, coupling._over
    || [ pyproject.toml -nt .venv/.installed ] || [ setup.py -nt .venv/.installed ] \
    || [ coupling/pressure/_gs.c -nt .venv/.installed ] || [ coupling/_overlaps.c -nt .venv/.installed ]; then
   say "installing the project and its Python dependencies into .venv"
-  .venv/bin/python -m pip install -q --upgrade pip
+  # setuptools >= 77 in the environment too: tests/integration/test_install.py builds without isolation
+  .venv/bin/python -m pip install -q --upgrade pip "setuptools>=77"
   .venv/bin/python -m pip install -q -e ".[test]"
   touch .venv/.installed
 else
