@@ -120,7 +120,10 @@ def _comm():
     return MPI.COMM_WORLD if MPI.COMM_WORLD.Get_size() > 1 else None
 
 
-def _replay_once(case, grid, steps, settings: dict):
+def _replay_once(case, grid, steps, settings: dict, prepare=None):
+    """Replay the captured intervals with a fresh solver of ``settings``: (wall s in all,
+    Newton iterations, V-cycles, AMG set-ups, the pressures). ``prepare(solver)``, if given,
+    is called on the new solver before the first interval (bench_solver_variants.py)."""
     import coupling.pressure.solver as solver_mod
     from coupling.pressure import PressureSolver
     from coupling.pressure.linalg import build_hierarchy
@@ -136,6 +139,8 @@ def _replay_once(case, grid, steps, settings: dict):
     else:
         solver_mod.build_hierarchy = build_hierarchy
     solver = PressureSolver(grid, case.gas_params(), dataclasses.replace(case.solver, **settings), comm=_comm())
+    if prepare is not None:
+        prepare(solver)
     P = steps["p_in"][0]
     out, newton, cg = [], 0, 0
     t0 = time.perf_counter()
@@ -152,14 +157,15 @@ def _replay_once(case, grid, steps, settings: dict):
     return wall, newton, cg, builds, np.asarray(out)
 
 
-def replay(args) -> None:
+def load_captured(case_dir: str, capture_dir: str):
+    """(case, grid, steps) of a ``capture`` folder: the case, the run's grid, the inputs."""
     import coupling  # noqa: F401  (thread pins)
     from coupling.grid import CellGrid
     from coupling.run.case import load_case
 
-    case = load_case(args.case)
+    case = load_case(case_dir)
     nm, cell = case.numerics, case.cell
-    with np.load(Path(args.dir) / "steps.npz") as z:
+    with np.load(Path(capture_dir) / "steps.npz") as z:
         steps = {k: z[k] for k in z.files}
     n_side = steps["p_in"].shape[-1]
     # the run's grid: its margin holds the grains' radius and the smoothing (injection.py)
@@ -167,6 +173,11 @@ def replay(args) -> None:
                 else (n_side / 2 - 1.5) * nm.cell_size_m - cell.r_out_m)
     grid = CellGrid(r_in_m=cell.r_in_m, r_out_m=cell.r_out_m, h_m=nm.cell_size_m, margin_m=margin_m)
     assert grid.shape == steps["p_in"].shape[1:], (grid.shape, steps["p_in"].shape)
+    return case, grid, steps
+
+
+def replay(args) -> None:
+    case, grid, steps = load_captured(args.case, args.dir)
     n = steps["dt"].size
     p_atm = case.gas_params().p_atm_pa
     dp = float(np.max(steps["p_in"][0]) - p_atm)

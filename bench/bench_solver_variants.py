@@ -33,16 +33,15 @@ command to see the spread).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))       # bench_solver_tolerance: the capture and its replay
 
 VARIANTS = ("base", "gmres", "gmres-share0.5", "theta0.1", "fresh", "fresh-theta0.1", "drift8", "galerkin",
             "wcycle")
@@ -134,12 +133,13 @@ def wcycle(ml, lvl, x, b):
 
 
 def replay(case, grid, steps, variant: str, **settings):
-    """(wall s per interval, V-cycles per interval, set-ups, pressures) of one variant."""
+    """(wall s per interval, V-cycles per interval, set-ups, pressures) of one variant, by
+    bench_solver_tolerance's replay with the variant's pieces put in for its duration."""
     import pyamg
 
     import coupling.pressure.linalg as linalg
     import coupling.pressure.solver as solver_mod
-    from coupling.pressure import PressureSolver
+    from bench_solver_tolerance import _replay_once
 
     saved = (solver_mod.bicgstab, linalg._aggregate)
     try:
@@ -174,26 +174,21 @@ def replay(case, grid, steps, variant: str, **settings):
             solver_mod.bicgstab = krylov
         if variant.startswith("fresh"):
             settings["amg_rebuild_diagonal_change"] = 1e-12
-        solver = PressureSolver(grid, case.gas_params(), dataclasses.replace(case.solver, **settings))
-        if variant == "drift8":
-            inner = solver._linear_solve
 
-            def linear_solve(*args, **kw):
-                out = inner(*args, **kw)
-                if out[1] >= 8:
-                    solver._rebuild_next = True
-                return out
-            solver._linear_solve = linear_solve
-        P = steps["p_in"][0]
-        out, cycles = [], 0
-        t0 = time.perf_counter()
-        for k in range(steps["dt"].size):
-            P = solver.step(P, steps["rho"][k], steps["ux"][k], steps["uy"][k], float(steps["dt"][k]),
-                            solid_fraction_old_2d=steps["rho_old"][k])
-            cycles += solver.stats.total_linear_iterations
-            out.append(P)
-        n = len(out)
-        return (time.perf_counter() - t0) / n, cycles / n, solver._builds, np.asarray(out)
+        def prepare(solver):
+            if variant == "drift8":
+                inner = solver._linear_solve
+
+                def linear_solve(*args, **kw):
+                    out = inner(*args, **kw)
+                    if out[1] >= 8:
+                        solver._rebuild_next = True
+                    return out
+                solver._linear_solve = linear_solve
+
+        wall, _, cycles, builds, P = _replay_once(case, grid, steps, settings, prepare)
+        n = steps["dt"].size
+        return wall / n, cycles / n, builds, P
     finally:
         solver_mod.bicgstab, linalg._aggregate = saved
 
@@ -204,15 +199,9 @@ def main() -> None:
     ap.add_argument("--case", default=str(ROOT / "cases" / "paper_2p34kPa"))
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     args = ap.parse_args()
-    import coupling  # noqa: F401  (thread pins)
-    from coupling.grid import CellGrid
-    from coupling.run.case import load_case
+    from bench_solver_tolerance import load_captured
 
-    case = load_case(args.case)
-    with np.load(Path(args.dir) / "steps.npz") as z:
-        steps = {k: z[k] for k in z.files}
-    grid = CellGrid(r_in_m=case.cell.r_in_m, r_out_m=case.cell.r_out_m, h_m=case.numerics.cell_size_m,
-                    margin_m=float(steps["margin_m"][0]))
+    case, grid, steps = load_captured(args.case, args.dir)
     ref = replay(case, grid, steps, "base", tol_pa=0.001)[3]
     print(f"{steps['dt'].size} intervals of {args.dir}; error against a 0.001 Pa solve")
     print(f"{'variant':16s} {'ms/interval':>11s} {'V-cycles':>9s} {'set-ups':>8s} {'error Pa':>9s}")
