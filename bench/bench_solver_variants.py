@@ -25,6 +25,11 @@ product's:
   galerkin        the coarse operators recomputed from the current matrix with the kept
                   prolongators (scipy's products) before every solve
   wcycle          a W-cycle (two coarse visits per level) instead of the V-cycle
+  sweeps2         two Gauss-Seidel sweeps before and two after the coarse correction on
+                  every level (V(2,2)) instead of one (V(1,1))
+  project8        each linear solve started from its Galerkin projection on the span of the
+                  last 8 solutions (Fischer 1998's initial guess for a sequence of systems),
+                  the Krylov solve then on the rest
 
 The variants run one after another (not interleaved: the machine's speed drifts; repeat the
 command to see the spread).
@@ -44,7 +49,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))       # bench_solver_tolerance: the capture and its replay
 
 VARIANTS = ("base", "gmres", "gmres-share0.5", "theta0.1", "fresh", "fresh-theta0.1", "drift8", "galerkin",
-            "wcycle")
+            "wcycle", "sweeps2", "project8")
 
 
 def gmres_loop(ops, b, rtol, maxiter, to_pa, error_tol_pa, first_tol_pa, restart=30):
@@ -132,6 +137,43 @@ def wcycle(ml, lvl, x, b):
     level.smoother.backward(level.A, x, b)
 
 
+class TwoSweeps:
+    """A level's smoother applied twice (V(2,2)); backward after forward stays symmetric."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def forward(self, A, x, b):
+        self.inner.forward(A, x, b)
+        self.inner.forward(A, x, b)
+
+    def backward(self, A, x, b):
+        self.inner.backward(A, x, b)
+        self.inner.backward(A, x, b)
+
+
+def projected(inner, keep=8):
+    """A Krylov solve (bicgstab's signature) started from the Galerkin projection of A x = b on
+    the span X of the last ``keep`` solutions: x0 = X (X^T A X)^-1 X^T b, then the solve of the
+    rest A y = b - A x0 and x = x0 + y. The stopping rules see only y."""
+    from coupling.pressure.linalg import CGResult
+    history: list = []
+
+    def krylov(A, b, ml, rtol, maxiter, to_pa, etol, ftol):
+        if history:
+            X = np.array(history).T
+            W = A @ X
+            c = np.linalg.solve(X.T @ W, X.T @ b)
+            res = inner(A, b - W @ c, ml, rtol, maxiter, to_pa, etol, ftol)
+            res = CGResult(X @ c + res[0], *res[1:])
+        else:
+            res = inner(A, b, ml, rtol, maxiter, to_pa, etol, ftol)
+        history.append(res[0].copy())
+        del history[:-keep]
+        return res
+    return krylov
+
+
 def replay(case, grid, steps, variant: str, **settings):
     """(wall s per interval, V-cycles per interval, set-ups, pressures) of one variant, by
     bench_solver_tolerance's replay with the variant's pieces put in for its duration."""
@@ -141,7 +183,7 @@ def replay(case, grid, steps, variant: str, **settings):
     import coupling.pressure.solver as solver_mod
     from bench_solver_tolerance import _replay_once
 
-    saved = (solver_mod.bicgstab, linalg._aggregate)
+    saved = (solver_mod.bicgstab, linalg._aggregate, solver_mod.pcg, solver_mod.build_hierarchy)
     try:
         if "theta0.1" in variant:
             linalg._aggregate = lambda A: pyamg.aggregation.standard_aggregation(
@@ -172,10 +214,21 @@ def replay(case, grid, steps, variant: str, **settings):
                 ops = linalg.serial_ops(A, ml)._replace(precondition=precondition)
                 return linalg.bicgstab_loop(ops, b, rtol, maxiter, to_pa, etol, ftol)
             solver_mod.bicgstab = krylov
+        elif variant == "project8":
+            solver_mod.bicgstab, solver_mod.pcg = projected(saved[0]), projected(saved[2])
         if variant.startswith("fresh"):
             settings["amg_rebuild_diagonal_change"] = 1e-12
 
         def prepare(solver):
+            if variant == "sweeps2":
+                build = solver_mod.build_hierarchy
+
+                def build_twice(A, aggregation=None):
+                    ml = build(A, aggregation)
+                    for level in ml.levels[:-1]:
+                        level.smoother = TwoSweeps(level.smoother)
+                    return ml
+                solver_mod.build_hierarchy = build_twice
             if variant == "drift8":
                 inner = solver._linear_solve
 
@@ -190,7 +243,7 @@ def replay(case, grid, steps, variant: str, **settings):
         n = steps["dt"].size
         return wall / n, cycles / n, builds, P
     finally:
-        solver_mod.bicgstab, linalg._aggregate = saved
+        solver_mod.bicgstab, linalg._aggregate, solver_mod.pcg, solver_mod.build_hierarchy = saved
 
 
 def main() -> None:
