@@ -1,6 +1,6 @@
 """Run-folder snapshots: ``RUN_DIR/snapshots/snap_NNNNNN.npz``, one per output step.
 
-Format (numpy .npz, compressed; every array named with its unit):
+Format (numpy .npz, its members deflated where that pays; every array named with its unit):
 
 =================  =========  ===========================================================
 key                shape      meaning
@@ -47,6 +47,7 @@ import numpy as np
 from coupling.errors import UserError
 from coupling.grid import CellGrid
 from coupling.io.atomic import atomic_path
+from coupling.io.compress import LEVEL, worth_compressing
 from coupling.constants import P_ATM_PA
 
 GRAIN_KEYS = ("x_m", "y_m", "r_m", "vx_m_s", "vy_m_s", "id")
@@ -187,14 +188,20 @@ def write_snapshot(run_dir: str | os.PathLike, index: int, **arrays: Any) -> Pat
 
 
 def _savez_fast(f, data: dict[str, Any]) -> None:
-    """What np.savez_compressed writes (a zip of .npy members, deflated; np.load reads it),
-    at deflate level 1 instead of 6: a full-scale snapshot 0.67 s instead of 1.09 s, 11.40
-    instead of 11.32 MB (the float arrays hardly compress at any level). The writer thread
-    that does this shares the cores with LIGGGHTS when the ranks fill them."""
-    with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1, allowZip64=True) as z:
+    """What np.savez_compressed writes (a zip of .npy members; np.load reads it), each member
+    deflated at level 1 if a sample of it compresses well and stored otherwise
+    (coupling/io/compress.py): a full-scale snapshot in ~0.1 s of the writer thread instead of
+    0.5 s with every member deflated (1.1 s at np.savez_compressed's level 6), 12.8 MB instead
+    of 11.4 (21.1 MB stored). The writer thread that does this shares the cores with LIGGGHTS
+    when the ranks fill them."""
+    with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=LEVEL, allowZip64=True) as z:
         for key, value in data.items():
+            a = np.asanyarray(value)          # (not ascontiguousarray: it makes a 0-d array 1-d)
+            deflate = a.nbytes > 0 and worth_compressing(np.ascontiguousarray(a).reshape(-1).view(np.uint8))
+            # the archive's method for the next member opened by name
+            z.compression = zipfile.ZIP_DEFLATED if deflate else zipfile.ZIP_STORED
             with z.open(key + ".npy", "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+                np.lib.format.write_array(member, a, allow_pickle=False)
 
 
 def read_snapshot(path: str | os.PathLike) -> Snapshot:

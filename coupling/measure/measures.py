@@ -31,7 +31,7 @@ from coupling.errors import NumericalError, UserError
 from coupling.grid import CellGrid
 from coupling.measure import regions
 from coupling.measure.params import MeasureParams
-from coupling.measure.raster import check_grains, disc_blocked, disc_coverage, smoothed_fraction
+from coupling.measure.raster import check_grains, disc_blocked, disc_coverage, smoothed_fraction, support_weight
 
 #: Keys of the dict returned by :meth:`Measurer.measure` (the names used in summary.json
 #: and timeseries.csv), with units.
@@ -110,7 +110,7 @@ class Measurer:
         # writer thread, so the run's own thread does not pay it at the first snapshot (at
         # full scale 0.8 of the 1.1 s this constructor took there, issue 11).
         self._fraction_lock = threading.Lock()
-        self._fraction_ref: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._fraction_ref: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[float, np.ndarray]] | None = None
         # The initial empty region by the same rule: its area (hole plus the ragged pockets
         # the crown cut leaves at the inlet) is what A_i subtracts, so A_i(t=0) = 0.
         eg = self.empty_grid
@@ -120,17 +120,22 @@ class Measurer:
         empty0, _, box = self._empty_region(x0, y0, r0)
         self.A_i0_m2 = float(np.count_nonzero(empty0[box] & self.annulus_e[box])) * eg.cell_area_m2
 
-    def _fraction_reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(support, coverage0, rho_p0, rho_c0) on the fraction raster, formed once (any thread)."""
+    def _fraction_reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[float, np.ndarray]]:
+        """(support, coverage0, rho_p0, rho_c0, the support's weights by smoothing length) on
+        the fraction raster, formed once (any thread)."""
         with self._fraction_lock:
             if self._fraction_ref is None:
                 p, g = self.params, self.fraction_grid
                 rr = g.radius()
                 support = (rr >= self.r_in_m) & (rr <= self.r_out_m)
                 coverage0 = disc_coverage(g, self._x0, self._y0, self._r0)
+                weights = {s: support_weight(g, support, s) for s in {p.porosity_smoothing_m, p.compaction_smoothing_m}}
                 self._fraction_ref = (support, coverage0,
-                                      smoothed_fraction(g, coverage0, support, p.porosity_smoothing_m),
-                                      smoothed_fraction(g, coverage0, support, p.compaction_smoothing_m))
+                                      smoothed_fraction(g, coverage0, support, p.porosity_smoothing_m,
+                                                        weight=weights[p.porosity_smoothing_m]),
+                                      smoothed_fraction(g, coverage0, support, p.compaction_smoothing_m,
+                                                        weight=weights[p.compaction_smoothing_m]),
+                                      weights)
             return self._fraction_ref
 
     @staticmethod
@@ -247,10 +252,10 @@ class Measurer:
         # Solid-fraction measures (A_c, r_c, r_d, k).
         x, y, r = self._checked_grains(snap)
         g = self.fraction_grid
-        support, coverage0, rho_p0, rho_c0 = self._fraction_reference()
+        support, coverage0, rho_p0, rho_c0, weights = self._fraction_reference()
         cov = disc_coverage(g, x, y, r)
         out = fraction_measures_on(g, cov, coverage0, self.params, support=support,
-                                   rho_p0=rho_p0, rho_c0=rho_c0)
+                                   rho_p0=rho_p0, rho_c0=rho_c0, weights=weights)
         return g, cov, out
 
     @staticmethod
@@ -288,14 +293,18 @@ def _check_field(grid: CellGrid, a: Any, name: str, support: np.ndarray) -> np.n
 
 def fraction_measures_on(grid: CellGrid, rho: Any, rho0: Any, params: MeasureParams, *,
                          support: np.ndarray | None = None, rho_p0: np.ndarray | None = None,
-                         rho_c0: np.ndarray | None = None) -> dict[str, Any]:
+                         rho_c0: np.ndarray | None = None,
+                         weights: dict[float, np.ndarray] | None = None) -> dict[str, Any]:
     """A_c, r_c, r_d, r_front and k_density from a gridded 2D solid fraction and its initial one.
 
     Works on any CellGrid: the fine measurement raster (what Measurer uses) or the pressure
     grid's ``solid_fraction_2d`` (coarser; the smoothing lengths are in metres either way).
     Returns a dict with A_c_m2 [m^2], r_c_m, r_d_m, r_front_m [m] (NaN when absent),
     k_density [1] (eq. 9: mean relative rise of the solid fraction in the compacted front
-    zone), and '_fields' (the masks, used by Measurer).
+    zone), and '_fields' (the masks, used by Measurer). ``weights``: the support's
+    ``support_weight`` by smoothing length, kept by a caller that measures many snapshots on
+    one support (filled here when missing). When the porosity and compaction smoothing
+    lengths are equal (the defaults) the field is smoothed once for both: the same numbers.
     """
     p = params
     if support is None:
@@ -309,8 +318,13 @@ def fraction_measures_on(grid: CellGrid, rho: Any, rho0: Any, params: MeasurePar
         rho_c0 = smoothed_fraction(grid, rho0, support, p.compaction_smoothing_m)
     if not (rho0[support] > 0).any():
         raise UserError("initial solid fraction is zero everywhere in the cell: empty initial packing")
-    rho_p = smoothed_fraction(grid, rho, support, p.porosity_smoothing_m)
-    rho_c = smoothed_fraction(grid, rho, support, p.compaction_smoothing_m)
+    weights = {} if weights is None else weights
+    for sigma in {p.porosity_smoothing_m, p.compaction_smoothing_m}:
+        if sigma not in weights:
+            weights[sigma] = support_weight(grid, support, sigma)
+    rho_p = smoothed_fraction(grid, rho, support, p.porosity_smoothing_m, weight=weights[p.porosity_smoothing_m])
+    rho_c = (rho_p if p.compaction_smoothing_m == p.porosity_smoothing_m else
+             smoothed_fraction(grid, rho, support, p.compaction_smoothing_m, weight=weights[p.compaction_smoothing_m]))
     central = regions.central_zone(grid, rho_p, p.central_porosity)
     pockets = regions.decompaction_pockets(grid, rho_p, rho_p0, central, p.decompaction_fraction,
                                            p.pocket_min_area_m2)

@@ -123,17 +123,26 @@ def disc_blocked(grid: CellGrid, x_m: ArrayLike, y_m: ArrayLike, r_m: ArrayLike,
     return out.reshape(wj1 - wj0, W)
 
 
+def support_weight(grid: CellGrid, support: NDArray[np.bool_], sigma_m: float) -> NDArray[np.float64]:
+    """G * 1_support, the denominator of ``smoothed_fraction`` (Gaussian of std ``sigma_m`` [m]):
+    it depends on the support alone, so a caller smoothing many fields on one support forms
+    it once."""
+    return ndimage.gaussian_filter(support.astype(np.float64), float(sigma_m) / grid.h_m, mode="constant",
+                                   truncate=3.0)
+
+
 def smoothed_fraction(grid: CellGrid, fraction: NDArray[np.float64], support: NDArray[np.bool_],
-                      sigma_m: float) -> NDArray[np.float64]:
+                      sigma_m: float, *, weight: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """Locally averaged solid fraction: Gaussian (std ``sigma_m`` [m]) normalised on ``support``.
 
     rho_bar = G * (rho 1_support) / G * 1_support, so points near the inlet or the rim are
     averaged over the cell only (no bias from the empty hole or the outside). NaN off the
-    support.
+    support. ``weight``: ``support_weight(grid, support, sigma_m)`` if the caller has it (the
+    same numbers, one Gaussian filter less).
     """
     sig = float(sigma_m) / grid.h_m
     num = ndimage.gaussian_filter(np.where(support, fraction, 0.0), sig, mode="constant", truncate=3.0)
-    den = ndimage.gaussian_filter(support.astype(np.float64), sig, mode="constant", truncate=3.0)
+    den = support_weight(grid, support, sigma_m) if weight is None else weight
     with np.errstate(invalid="ignore", divide="ignore"):
         out = num / den
     out[~support] = np.nan

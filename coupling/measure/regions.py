@@ -221,8 +221,18 @@ def front_zone(grid: CellGrid, compacted: np.ndarray, central: np.ndarray, reach
     so reach_m must exceed that; isolated specks further out are dropped."""
     if not central.any() or not compacted.any():
         return np.zeros_like(compacted)
-    dist = ndimage.distance_transform_edt(~central) * grid.h_m
-    return components_touching(compacted, dist <= reach_m)
+    # The distance to the central zone on a window around it only (the zone is small, the
+    # raster 1800 x 1800 pixels at full scale: 0.2 s of the measures for the whole one): the
+    # window holds every central pixel and a margin wider than reach_m, so inside it the
+    # distances are the whole raster's (to the bit: the same exact transform of the same
+    # nearest pixels) and outside it every pixel is farther than reach_m.
+    jj, ii = np.nonzero(central)
+    pad = int(np.ceil(reach_m / grid.h_m)) + 2
+    j0, i0 = max(int(jj.min()) - pad, 0), max(int(ii.min()) - pad, 0)
+    j1, i1 = min(int(jj.max()) + pad + 1, central.shape[0]), min(int(ii.max()) + pad + 1, central.shape[1])
+    near = np.zeros_like(central)
+    near[j0:j1, i0:i1] = ndimage.distance_transform_edt(~central[j0:j1, i0:i1]) * grid.h_m <= reach_m
+    return components_touching(compacted, near)
 
 
 def front_outline(grid: CellGrid, front: np.ndarray) -> list[np.ndarray]:

@@ -143,6 +143,10 @@ class RunObserver:
         # more than half the cost) follow on the same thread; a row reaches timeseries.csv
         # once they are in, in order, and every row is whole before a checkpoint or the summary.
         self._writer: ThreadPoolExecutor | None = None
+        # CPU seconds the writer thread spent on its tasks (files, solid-fraction measures,
+        # checkpoint saves): with as many ranks as cores they come out of the DEM's time
+        # (summary.json: wall_time_breakdown_s.writer_cpu_s)
+        self.writer_cpu_s = 0.0
         self._pending: list[Future] = []
         self._rows_waiting: list[tuple[int, Future]] = []     # (index in rows, fraction measures)
 
@@ -153,9 +157,20 @@ class RunObserver:
                                               initializer=free_thread_affinity)
         return self._writer
 
+    def _submit(self, fn, *args) -> Future:
+        """``fn(*args)`` on the writer thread, its CPU time added to ``writer_cpu_s`` (by that
+        thread alone: no lock needed)."""
+        def timed():
+            t0 = time.thread_time()
+            try:
+                return fn(*args)
+            finally:
+                self.writer_cpu_s += time.thread_time() - t0
+        return self._background().submit(timed)
+
     def _write_in_background(self, fn, *args) -> None:
         self._check_writes(wait=False)
-        self._pending.append(self._background().submit(fn, *args))
+        self._pending.append(self._submit(fn, *args))
 
     def _check_writes(self, wait: bool) -> None:
         """Raise the error of a failed write; with ``wait``, first wait for every write."""
@@ -250,7 +265,7 @@ class RunObserver:
         if self.measurer is None:
             self.measurer = Measurer(snapshot, case.measure)
         values = self.measurer.measure_empty(snapshot)
-        fraction = self._background().submit(self.measurer.measure_fraction, snapshot, values["A_i_m2"])
+        fraction = self._submit(self.measurer.measure_fraction, snapshot, values["A_i_m2"])
         row = {"t_s": t_s, **values}
         solver, gas = run.solver, run.gas
         if solver is not None:
@@ -348,7 +363,8 @@ class RunObserver:
             "case": case.name, "overpressure_pa": case.injection.overpressure_pa, **measures,
             "n_grains_initial": run.n_initial, "n_grains_final": int(last["n_grains"]),
             "n_grains_removed": run.n_removed, "simulated_s": last["t_s"], "wall_time_s": round(wall_s, 2),
-            "wall_time_breakdown_s": run.timers.as_dict(), "mpi_ranks": run.comm.Get_size(),
+            "wall_time_breakdown_s": {**run.timers.as_dict(), "writer_cpu_s": round(self.writer_cpu_s, 3)},
+            "mpi_ranks": run.comm.Get_size(),
             "p_mid_pa_final": last.get("p_mid_pa"), **extra,
         }
         if not case.numerics.gas_sees_solid_motion:

@@ -12,6 +12,7 @@ from coupling.errors import UserError
 from coupling.grid import CellGrid
 from coupling.io import (TimeseriesWriter, read_snapshot, read_snapshots, read_timeseries, write_json_atomic,
                          write_snapshot, write_vtk)
+from coupling.io.vtk import read_vtk_arrays
 from coupling.io.atomic import atomic_path
 from coupling.io.snapshots import snapshot_path
 
@@ -41,6 +42,27 @@ def test_snapshot_roundtrip(tmp_path):
     assert snaps[1].t_s == 0.5
     # no temporary files left behind
     assert sorted(p.name for p in (tmp_path / "snapshots").iterdir()) == ["snap_000000.npz", "snap_000007.npz"]
+    # the members: scalars stay 0-d; a constant field is deflated, random grain arrays stored
+    import zipfile
+    with zipfile.ZipFile(snapshot_path(tmp_path, 0)) as z:
+        kinds = {i.filename: i.compress_type for i in z.infolist()}
+    assert kinds["pressure_pa.npy"] == zipfile.ZIP_DEFLATED and kinds["x_m.npy"] == zipfile.ZIP_STORED
+    assert np.asarray(s.t_s).shape == () and np.asarray(s.h_m).shape == ()
+
+
+def test_worth_compressing_judges_the_whole_buffer_from_its_samples():
+    """Zeros are worth deflating, random doubles are not, and a field that is constant on a
+    third of it and random elsewhere (a pressure grid: the cells outside the rim) is judged
+    by its bulk, as deflating it whole would (60-75 %: not worth it), not by its first bytes."""
+    import zlib
+    from coupling.io.compress import WORTH_RATIO, worth_compressing
+    rng = np.random.default_rng(3)
+    assert worth_compressing(np.zeros(200_000).tobytes())
+    assert not worth_compressing(rng.random(200_000).tobytes())
+    field = np.r_[np.full(70_000, 101325.0), rng.random(130_000)]
+    whole = len(zlib.compress(field.tobytes(), 1)) / field.nbytes
+    assert whole > WORTH_RATIO and not worth_compressing(field.tobytes())
+    assert not worth_compressing(b"") and worth_compressing(bytes(100))     # small ones judged whole
 
 
 def test_snapshot_bad_input(tmp_path):
@@ -96,23 +118,50 @@ def test_vtk_and_pvd(tmp_path):
     for s in read_snapshots(tmp_path):
         write_vtk(tmp_path, s)
     write_vtk(tmp_path, next(read_snapshots(tmp_path)))   # rewriting one entry keeps one entry
+    # the grains through meshio, an independent reader of the format: every array to the bit
+    # (friction_N's zeros deflated, the random arrays stored: both kinds of block)
     g = meshio.read(tmp_path / "vtk" / "grains_000001.vtu")
     s1 = read_snapshot(snapshot_path(tmp_path, 1))
-    assert np.allclose(g.points[:, 0], s1.x_m) and np.allclose(g.point_data["radius_m"], s1.r_m)
-    assert g.point_data["velocity_m_s"].shape == (5, 3) and "p_par_pa" in g.point_data
-    f = meshio.read(tmp_path / "vtk" / "fields_000001.vtu")
-    rho = f.cell_data["solid_fraction_2d"][0]
-    assert np.allclose(rho, s1.solid_fraction_2d.ravel())
-    # cell (j, i) of the field is the quad whose centre is (xc[i], yc[j])
-    q = f.cells_dict["quad"]
-    centre = f.points[q].mean(axis=1)
+    assert np.array_equal(g.points[:, 0], s1.x_m) and np.array_equal(g.points[:, 1], s1.y_m)
+    assert np.array_equal(g.point_data["radius_m"], s1.r_m) and np.array_equal(g.point_data["id"], s1.id)
+    assert np.array_equal(g.point_data["velocity_m_s"][:, :2], np.c_[s1.vx_m_s, s1.vy_m_s])
+    assert np.array_equal(g.point_data["p_par_pa"], np.ones(5)) and np.array_equal(g.point_data["friction_N"], np.zeros(5))
+    assert [c.type for c in g.cells] == ["vertex"] and np.array_equal(g.cells[0].data.ravel(), np.arange(5))
+    # the fields as image data: the grid's geometry in the header, cell (j, i) at index j n + i
+    path = tmp_path / "vtk" / "fields_000001.vti"
+    root = ET.fromstring(path.read_bytes().split(b"<AppendedData")[0].decode() + "</VTKFile>")
+    image = root.find("ImageData")
     grid = s1.grid
+    assert root.get("type") == "ImageData" and image.get("WholeExtent") == f"0 {grid.n} 0 {grid.n} 0 0"
+    ox, oy, _ = (float(v) for v in image.get("Origin").split())
+    hx, hy, _ = (float(v) for v in image.get("Spacing").split())
     X, Y = grid.centres()
-    assert np.allclose(centre[:, 0], X.ravel()) and np.allclose(centre[:, 1], Y.ravel())
+    jj, ii = np.mgrid[0:grid.n, 0:grid.n]
+    assert np.allclose(ox + (ii + 0.5) * hx, X) and np.allclose(oy + (jj + 0.5) * hy, Y)
+    f = read_vtk_arrays(path)
+    assert np.array_equal(f["solid_fraction_2d"], s1.solid_fraction_2d.ravel())
+    assert np.array_equal(f["pressure_pa"], s1.pressure_pa.ravel())
+    assert np.array_equal(f["in_cell"], grid.active_mask().astype(np.int32).ravel())
     for name in ("grains.pvd", "fields.pvd"):
         ds = list(ET.parse(tmp_path / "vtk" / name).getroot().iter("DataSet"))
         assert [float(d.get("timestep")) for d in ds] == [0.0, 0.01, 0.02]
         assert all((tmp_path / "vtk" / d.get("file")).is_file() for d in ds)
+
+
+def test_vtk_blocks_of_a_large_array_read_back_through_meshio(tmp_path):
+    """Arrays over the 1 MiB zlib block (several blocks, the last one partial or full), one
+    worth deflating (zeros) and one not (random): meshio reads them back to the bit."""
+    from coupling.io.vtk import _write_grains
+    rng = np.random.default_rng(5)
+    n = 1 << 17                                   # 3 MiB of points: 3 full blocks
+    pts = np.c_[rng.random(n), rng.random(n), np.zeros(n)]
+    data = {"noise": rng.random(n + 1000)[:n], "zeros": np.zeros(n), "flag": (rng.random(n) < 0.01).astype(np.int32)}
+    _write_grains(tmp_path / "big.vtu", pts, data)
+    g = meshio.read(tmp_path / "big.vtu")
+    assert np.array_equal(g.points, pts)
+    assert all(np.array_equal(g.point_data[k], v) for k, v in data.items())
+    size = (tmp_path / "big.vtu").stat().st_size
+    assert size < 0.75 * (pts.nbytes + sum(v.nbytes for v in data.values()) + 17 * n)   # the zeros deflated
 
 
 @pytest.fixture(scope="module")
