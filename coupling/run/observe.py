@@ -304,7 +304,8 @@ class RunObserver:
         """What a checkpoint keeps of the observer (rank 0); the snapshots it counts are on
         disk when it returns."""
         self.flush()
-        return {"index": self.index, "rows": self.rows, "columns": self.ts.columns if self.ts else None}
+        return {"index": self.index, "rows": self.rows, "columns": self.ts.columns if self.ts else None,
+                "writer_cpu_s": self.writer_cpu_s}
 
     def after_writes(self, fn: Callable[[dict[str, Any]], Any]) -> None:
         """Call ``fn(state)`` on the writer thread once every snapshot handed to it so far is
@@ -323,7 +324,8 @@ class RunObserver:
             out = list(rows)
             for i, fut in waiting:
                 out[i] = self._merged(out[i], fut.result())
-            return fn({"index": index, "rows": out, "columns": columns})
+            # (on the writer thread, after every task before it: its CPU so far)
+            return fn({"index": index, "rows": out, "columns": columns, "writer_cpu_s": self.writer_cpu_s})
 
         self._write_in_background(task)
 
@@ -334,6 +336,7 @@ class RunObserver:
         from coupling.io import read_snapshot
         from coupling.io.snapshots import snapshot_paths
         self.index = int(state["index"])
+        self.writer_cpu_s = float(state.get("writer_cpu_s", 0.0))     # absent in older checkpoints
         if self.rank != 0:
             return
         self.rows = list(state["rows"])

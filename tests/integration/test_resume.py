@@ -69,9 +69,15 @@ def test_run_resumed_from_its_checkpoint_matches_the_uninterrupted_run(tmp_path,
     b.mkdir()
     InjectionRun(short, packing, b).run()
     with np.load(b / "checkpoint.npz") as z:          # the last checkpoint: 4 ms (8 ms is past the end)
-        assert json.loads(str(z["meta"]))["t_s"] == pytest.approx(0.004)
+        meta = json.loads(str(z["meta"]))
+    assert meta["t_s"] == pytest.approx(0.004)
+    # the snapshot writer's CPU so far is kept, as the timers are, and counted on from there
+    kept_cpu_s = meta["observer"]["writer_cpu_s"]
+    assert kept_cpu_s > 0.0
     rb = InjectionRun.resume(case, b).run()
     assert_same_run(a, b, ra.summary, rb.summary, ignore=("valve_state",))
+    assert rb.summary["wall_time_breakdown_s"]["writer_cpu_s"] > kept_cpu_s
+    assert ra.summary["wall_time_breakdown_s"]["writer_cpu_s"] > 0.0
 
 
 def _cli(*args, **kw):
