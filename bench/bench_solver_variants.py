@@ -122,19 +122,23 @@ def gmres_loop(ops, b, rtol, maxiter, to_pa, error_tol_pa, first_tol_pa, restart
             return CGResult(x, total, True, 0.0, False, 0.0)
 
 
-def wcycle(ml, lvl, x, b):
-    """One W-cycle of the hierarchy (linalg.vcycle with two visits of each coarse level)."""
+def mg_cycle(ml, lvl, x, b, sweeps=1, visits=1):
+    """One multigrid cycle of the hierarchy on level ``lvl``, in place on x: linalg.vcycle with
+    ``sweeps`` forward sweeps before the coarse correction and backward after, and ``visits``
+    visits of each coarse level (1: a V-cycle, 2: a W-cycle). bench_vcycle_rate.py uses it too."""
     level = ml.levels[lvl]
-    level.smoother.forward(level.A, x, b)
+    for _ in range(sweeps):
+        level.smoother.forward(level.A, x, b)
     cb = level.R @ (b - level.A @ x)
     if lvl == len(ml.levels) - 2:
         cx = ml.coarse_solver(ml.levels[-1].A, cb)
     else:
         cx = np.zeros_like(cb)
-        for _ in range(2):
-            wcycle(ml, lvl + 1, cx, cb)
+        for _ in range(visits):
+            mg_cycle(ml, lvl + 1, cx, cb, sweeps, visits)
     x += level.P @ cx
-    level.smoother.backward(level.A, x, b)
+    for _ in range(sweeps):
+        level.smoother.backward(level.A, x, b)
 
 
 class TwoSweeps:
@@ -209,7 +213,7 @@ def replay(case, grid, steps, variant: str, **settings):
             def krylov(A, b, ml, rtol, maxiter, to_pa, etol, ftol):
                 def precondition(r):
                     z = np.zeros_like(r)
-                    wcycle(ml, 0, z, r)
+                    mg_cycle(ml, 0, z, r, visits=2)
                     return z
                 ops = linalg.serial_ops(A, ml)._replace(precondition=precondition)
                 return linalg.bicgstab_loop(ops, b, rtol, maxiter, to_pa, etol, ftol)

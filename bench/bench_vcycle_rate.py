@@ -87,24 +87,13 @@ def with_sweeps(ml):
 
 
 def cycle(ml, sweeps: int):
-    """The preconditioner z = V(r) with ``sweeps`` forward sweeps before and backward after."""
-    def v(lvl, x, b):
-        level = ml.levels[lvl]
-        for _ in range(sweeps):
-            level.smoother.forward(level.A, x, b)
-        cb = level.R @ (b - level.A @ x)
-        if lvl == len(ml.levels) - 2:
-            cx = ml.coarse_solver(ml.levels[-1].A, cb)
-        else:
-            cx = np.zeros_like(cb)
-            v(lvl + 1, cx, cb)
-        x += level.P @ cx
-        for _ in range(sweeps):
-            level.smoother.backward(level.A, x, b)
+    """The preconditioner z = V(r) with ``sweeps`` forward sweeps before and backward after
+    (bench_solver_variants.mg_cycle)."""
+    from bench_solver_variants import mg_cycle
 
     def apply(r):
         z = np.zeros_like(r)
-        v(0, z, r)
+        mg_cycle(ml, 0, z, r, sweeps)
         return z
     return apply
 

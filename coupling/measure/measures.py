@@ -129,13 +129,9 @@ class Measurer:
                 rr = g.radius()
                 support = (rr >= self.r_in_m) & (rr <= self.r_out_m)
                 coverage0 = disc_coverage(g, self._x0, self._y0, self._r0)
-                weights = {s: support_weight(g, support, s) for s in {p.porosity_smoothing_m, p.compaction_smoothing_m}}
-                self._fraction_ref = (support, coverage0,
-                                      smoothed_fraction(g, coverage0, support, p.porosity_smoothing_m,
-                                                        weight=weights[p.porosity_smoothing_m]),
-                                      smoothed_fraction(g, coverage0, support, p.compaction_smoothing_m,
-                                                        weight=weights[p.compaction_smoothing_m]),
-                                      weights)
+                weights: dict[float, np.ndarray] = {}
+                rho_p0, rho_c0 = _smoothed_pair(g, coverage0, support, p, weights)
+                self._fraction_ref = (support, coverage0, rho_p0, rho_c0, weights)
             return self._fraction_ref
 
     @staticmethod
@@ -291,6 +287,20 @@ def _check_field(grid: CellGrid, a: Any, name: str, support: np.ndarray) -> np.n
     return a
 
 
+def _smoothed_pair(grid: CellGrid, rho: np.ndarray, support: np.ndarray, params: MeasureParams,
+                   weights: dict[float, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(porosity-smoothed, compaction-smoothed) ``rho`` on ``support``, with the support's
+    weights by smoothing length (``weights``, filled here where missing); one smoothing when
+    the two lengths are equal (the defaults): the same numbers."""
+    sp, sc = params.porosity_smoothing_m, params.compaction_smoothing_m
+    for sigma in (sp, sc):
+        if sigma not in weights:
+            weights[sigma] = support_weight(grid, support, sigma)
+    rho_p = smoothed_fraction(grid, rho, support, sp, weight=weights[sp])
+    rho_c = rho_p if sc == sp else smoothed_fraction(grid, rho, support, sc, weight=weights[sc])
+    return rho_p, rho_c
+
+
 def fraction_measures_on(grid: CellGrid, rho: Any, rho0: Any, params: MeasureParams, *,
                          support: np.ndarray | None = None, rho_p0: np.ndarray | None = None,
                          rho_c0: np.ndarray | None = None,
@@ -312,19 +322,14 @@ def fraction_measures_on(grid: CellGrid, rho: Any, rho0: Any, params: MeasurePar
         support = (rr >= grid.r_in_m) & (rr <= grid.r_out_m)
     rho = _check_field(grid, rho, "solid_fraction_2d", support)
     rho0 = _check_field(grid, rho0, "initial solid_fraction_2d", support)
-    if rho_p0 is None:
-        rho_p0 = smoothed_fraction(grid, rho0, support, p.porosity_smoothing_m)
-    if rho_c0 is None:
-        rho_c0 = smoothed_fraction(grid, rho0, support, p.compaction_smoothing_m)
+    weights = {} if weights is None else weights
+    if rho_p0 is None or rho_c0 is None:
+        p0, c0 = _smoothed_pair(grid, rho0, support, p, weights)
+        rho_p0 = p0 if rho_p0 is None else rho_p0
+        rho_c0 = c0 if rho_c0 is None else rho_c0
     if not (rho0[support] > 0).any():
         raise UserError("initial solid fraction is zero everywhere in the cell: empty initial packing")
-    weights = {} if weights is None else weights
-    for sigma in {p.porosity_smoothing_m, p.compaction_smoothing_m}:
-        if sigma not in weights:
-            weights[sigma] = support_weight(grid, support, sigma)
-    rho_p = smoothed_fraction(grid, rho, support, p.porosity_smoothing_m, weight=weights[p.porosity_smoothing_m])
-    rho_c = (rho_p if p.compaction_smoothing_m == p.porosity_smoothing_m else
-             smoothed_fraction(grid, rho, support, p.compaction_smoothing_m, weight=weights[p.compaction_smoothing_m]))
+    rho_p, rho_c = _smoothed_pair(grid, rho, support, p, weights)
     central = regions.central_zone(grid, rho_p, p.central_porosity)
     pockets = regions.decompaction_pockets(grid, rho_p, rho_p0, central, p.decompaction_fraction,
                                            p.pocket_min_area_m2)
